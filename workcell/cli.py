@@ -1,0 +1,225 @@
+"""The ``workcell`` console script: one argument parser for the whole command-line contract.
+
+Each sub-command lives in ``workcell/commands/<name>.py`` as ``run(args) -> int`` and is imported only
+when it is used, so ``workcell strategy ...`` never loads pybullet. Exit codes: 0 done, 2 bad input
+(one line on standard error naming the file, the field and the problem), 1 internal failure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import math
+import sys
+from collections.abc import Sequence
+
+from workcell.errors import InputError
+
+log = logging.getLogger("workcell")
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse prints usage plus an error; the contract wants one line and exit code 2."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+# --- argument types: every number a user types is checked here, with the option's name -------------
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return value
+
+
+def positive_float(text: str) -> float:
+    value = _finite(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be > 0")
+    return value
+
+
+def nonnegative_float(text: str) -> float:
+    value = _finite(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 1")
+    return value
+
+
+def seed_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r} must be >= 0")
+    return value
+
+
+def sizes_m(text: str) -> tuple[float, ...]:
+    """``M[,M,M]``: one to three positive finite sizes in metres."""
+    parts = [p for p in text.split(",")]
+    if not 1 <= len(parts) <= 3 or any(not p.strip() for p in parts):
+        raise argparse.ArgumentTypeError(f"{text!r} must be one to three sizes in metres, comma-separated")
+    return tuple(positive_float(p.strip()) for p in parts)
+
+
+def configuration(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a configuration number 1-6") from None
+    if not 1 <= value <= 6:
+        raise argparse.ArgumentTypeError(f"{value} is not a configuration; choose 1-6")
+    return value
+
+
+def _planner_list(text: str) -> list[str]:
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    if not names:
+        raise argparse.ArgumentTypeError("give at least one planner name")
+    return names
+
+
+# --- the parser ------------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _OneLineParser(prog="workcell", description=__doc__.splitlines()[0])
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages to stderr")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+
+    def json_opt(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--json", metavar="PATH", help="write one JSON document here ('-' for stdout)")
+
+    p = sub.add_parser("run", help="run pick-and-place episodes on a scenario")
+    p.add_argument("scenario", metavar="SCENARIO", help="'apple', 'citrus' or a scenario TOML file")
+    p.add_argument("--episodes", type=positive_int, default=1)
+    p.add_argument("--seed", type=seed_int, default=0)
+    json_opt(p)
+    p.add_argument("--video", metavar="PATH", help="write an MP4 of the arm at work")
+    p.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
+
+    p = sub.add_parser("bench", help="throughput benchmark over many seeded episodes")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--episodes", type=positive_int, default=4)
+    p.add_argument("--seed", type=seed_int, default=0, help="first seed; episodes use seed, seed+1, ...")
+    p.add_argument("--workers", type=positive_int, default=1)
+    p.add_argument("--backend", choices=("process", "dask"), default="process")
+    p.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler address (default: a LocalCluster)")
+    p.add_argument("--db", metavar="PATH", help="SQLite results database (resumable)")
+    p.add_argument("--report", metavar="DIR", help="write a Markdown report with plots here")
+    json_opt(p)
+
+    p = sub.add_parser("scene", help="build a scenario's scene and report its ground truth")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--seed", type=seed_int, default=0)
+    json_opt(p)
+    p.add_argument("--image", metavar="PATH", help="write an overview picture (PNG)")
+
+    p = sub.add_parser("perceive", help="detect and measure fruit from the platform camera")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--seed", type=seed_int, default=0)
+    json_opt(p)
+    p.add_argument("--image", metavar="PATH", help="write the annotated camera picture (PNG)")
+
+    p = sub.add_parser("grasp", help="the grasp lab: one configuration on one object")
+    p.add_argument("--configuration", type=configuration, required=True, metavar="1-6")
+    p.add_argument("--object", choices=("sphere", "ellipsoid", "cylinder", "box"), required=True)
+    p.add_argument("--size", type=sizes_m, required=True, metavar="M[,M,M]",
+                   help="sphere: diameter; ellipsoid/box: three extents; cylinder: diameter,length")
+    p.add_argument("--mass", type=positive_float, default=0.2, metavar="KG")
+    p.add_argument("--pull", type=nonnegative_float, default=0.0, metavar="N",
+                   help="pull along the approach axis for 1 s after gravity")
+    p.add_argument("--force", type=positive_float, default=None, metavar="N",
+                   help="grip force per finger (default: the hand's nominal force)")
+    p.add_argument("--image", metavar="PATH", help="write a picture of the grasp (PNG)")
+    json_opt(p)
+
+    p = sub.add_parser("grasp-table", help="try all six configurations on every species and grade")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--seed", type=seed_int, default=0)
+    json_opt(p)
+
+    p = sub.add_parser("plan-bench", help="benchmark OMPL planners on reach queries to fruit")
+    p.add_argument("scenario", metavar="SCENARIO")
+    p.add_argument("--queries", type=positive_int, default=20)
+    p.add_argument("--planners", type=_planner_list, default=["RRTConnect"], metavar="NAME,...")
+    p.add_argument("--time-limit", type=positive_float, default=1.0, metavar="S")
+    p.add_argument("--seed", type=seed_int, default=0)
+    p.add_argument("--log", metavar="PATH", help="write OMPL's benchmark log format")
+    json_opt(p)
+
+    p = sub.add_parser("strategy", help="the grasp-strategy model (rough sets and neural networks)")
+    ssub = p.add_subparsers(dest="strategy_command", required=True, parser_class=_OneLineParser)
+    q = ssub.add_parser("reduct", help="rough-set reducts, core and minimal rules of a decision table")
+    q.add_argument("--table", required=True, metavar="CSV")
+    json_opt(q)
+    q = ssub.add_parser("train", help="train BP, RBF and PNN on a decision table")
+    q.add_argument("--table", metavar="CSV", help="default: the paper's Table 1")
+    q.add_argument("--model", metavar="PATH", help="where to save the model (JSON)")
+    q = ssub.add_parser("evaluate", help="score the networks on an examination table")
+    q.add_argument("--table", required=True, metavar="CSV")
+    q.add_argument("--model", metavar="PATH")
+    q.add_argument("--plot", metavar="PNG")
+    json_opt(q)
+
+    p = sub.add_parser("urdf", help="the robot description")
+    usub = p.add_subparsers(dest="urdf_command", required=True, parser_class=_OneLineParser)
+    usub.add_parser("build", help="regenerate urdf/*.urdf and *.srdf")
+    usub.add_parser("check", help="validate the URDF (check_urdf, yourdfpy, pybullet, kinematics)")
+
+    return parser
+
+
+_MODULES = {
+    "run": "run",
+    "bench": "bench",
+    "scene": "scene",
+    "perceive": "perceive",
+    "grasp": "grasp",
+    "grasp-table": "grasp_table",
+    "plan-bench": "plan_bench",
+    "strategy": "strategy",
+    "urdf": "urdf",
+}
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    logging.basicConfig(
+        level=logging.DEBUG if args.verbose else logging.WARNING,
+        format="%(levelname)s %(name)s: %(message)s",
+    )
+    try:
+        module = importlib.import_module(f"workcell.commands.{_MODULES[args.command]}")
+        return int(module.run(args) or 0)
+    except InputError as exc:
+        sys.stderr.write(f"workcell {args.command}: {exc}\n")
+        return 2
+    except KeyboardInterrupt:
+        sys.stderr.write("interrupted\n")
+        return 130
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
