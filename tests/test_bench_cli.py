@@ -1,0 +1,117 @@
+"""``workcell bench`` as a user runs it: real episodes, a SIGKILL midway, bad input.
+
+The kill test is the promise of the results database: a bench killed at any moment and started
+again with the same arguments finishes the missing seeds, losing none and repeating none.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+
+import pytest
+from conftest import REPO, run_cli
+
+EPISODES = 4
+
+
+def _bench_cmd(db, json_path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "workcell.cli", "bench", "apple", "--episodes", str(EPISODES),
+            "--workers", "2", "--db", str(db), "--json", str(json_path), *extra]
+
+
+def _rows(db) -> list[tuple[int, int]]:
+    if not db.exists():
+        return []
+    try:
+        with sqlite3.connect(f"file:{db}?mode=ro", uri=True, timeout=5) as conn:
+            return conn.execute("SELECT seed, run_id FROM episodes ORDER BY seed").fetchall()
+    except sqlite3.OperationalError:  # tables not created yet
+        return []
+
+
+@pytest.mark.slow
+def test_sigkill_midway_then_restart_finishes_every_seed_exactly_once(tmp_path):
+    db, out = tmp_path / "apple.sqlite", tmp_path / "bench.json"
+    env = dict(os.environ, CI="1")
+    proc = subprocess.Popen(_bench_cmd(db, out), cwd=REPO, env=env, start_new_session=True,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    deadline = time.monotonic() + 600
+    try:
+        while not _rows(db):
+            assert proc.poll() is None, f"bench ended before any episode was stored: {proc.stderr.read()}"
+            assert time.monotonic() < deadline, "no episode stored within 10 minutes"
+            time.sleep(0.05)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)  # the bench and its workers, mid-episode
+        proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL
+    before = _rows(db)
+    assert 1 <= len(before) < EPISODES, "the kill must come midway"
+    assert not out.exists(), "a killed bench must not leave a JSON behind"
+
+    done = subprocess.run(_bench_cmd(db, out), cwd=REPO, env=env, capture_output=True, text=True,
+                          timeout=900, check=False)
+    assert done.returncode == 0, done.stderr
+    after = _rows(db)
+    assert [seed for seed, _ in after] == list(range(EPISODES))  # every seed, each once
+    assert dict(after)[before[0][0]] == before[0][1]
+    assert {seed: run for seed, run in after if seed in dict(before)} == dict(before)  # nothing rerun
+    with sqlite3.connect(db) as conn:
+        runs = conn.execute("SELECT run_id, episodes FROM runs ORDER BY run_id").fetchall()
+    assert runs == [(1, len(before)), (2, EPISODES - len(before))]  # the restart ran only what was missing
+    document = json.loads(out.read_text())
+    assert [e["seed"] for e in document["episodes"]] == list(range(EPISODES))
+    assert document["episodes_resumed"] == len(before)
+    assert document["workers"] == 2 and document["backend"] == "process"
+    assert document["episodes_per_hour"] > 0
+    for key in ("fruits", "picked", "success_rate", "cycle_time_s_median", "wall_time_s_per_pick_median",
+                "realtime_factor"):
+        assert key in document["summary"]
+
+
+def _one_line_exit_2(proc: subprocess.CompletedProcess) -> str:
+    assert proc.returncode == 2, proc.stderr
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    return lines[0]
+
+
+def test_bench_refuses_a_corrupt_or_foreign_database_untouched(tmp_path):
+    notes = tmp_path / "notes.sqlite"
+    notes.write_bytes(b"not a database at all\n" * 10)
+    line = _one_line_exit_2(run_cli("bench", "apple", "--db", str(notes)))
+    assert str(notes) in line
+    assert notes.read_bytes() == b"not a database at all\n" * 10
+
+
+def test_bench_refuses_a_database_of_another_scenario(tmp_path):
+    from workcell.commands.bench import scenario_identity
+    from workcell.results_db import open_results_db
+
+    db = tmp_path / "citrus.sqlite"
+    open_results_db(db, scenario_identity("citrus")).close()
+    before = db.read_bytes()
+    line = _one_line_exit_2(run_cli("bench", "apple", "--db", str(db), "--json", str(tmp_path / "x.json")))
+    assert "scenario" in line and str(db) in line
+    assert db.read_bytes() == before
+    assert not (tmp_path / "x.json").exists()
+
+
+@pytest.mark.parametrize(
+    "args",
+    [
+        ("bench", "no-such-scenario"),
+        ("bench", "apple", "--workers", "0"),
+        ("bench", "apple", "--backend", "threads"),
+        ("bench", "apple", "--scheduler", "tcp://127.0.0.1:1"),
+    ],
+    ids=["unknown scenario", "zero workers", "unknown backend", "scheduler without dask"],
+)
+def test_bench_bad_arguments_are_one_line_exit_2(args):
+    _one_line_exit_2(run_cli(*args))
