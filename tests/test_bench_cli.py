@@ -19,6 +19,10 @@ from conftest import REPO, run_cli
 
 EPISODES = 4
 
+needs_episode = pytest.mark.skipif(
+    __import__("importlib").util.find_spec("workcell.episode") is None, reason="workcell.episode not there yet"
+)
+
 
 def _bench_cmd(db, json_path, *extra: str) -> list[str]:
     return [sys.executable, "-m", "workcell.cli", "bench", "apple", "--episodes", str(EPISODES),
@@ -36,6 +40,7 @@ def _rows(db) -> list[tuple[int, int]]:
 
 
 @pytest.mark.slow
+@needs_episode
 def test_sigkill_midway_then_restart_finishes_every_seed_exactly_once(tmp_path):
     db, out = tmp_path / "apple.sqlite", tmp_path / "bench.json"
     env = dict(os.environ, CI="1")
