@@ -1,0 +1,46 @@
+"""Colour similarity that survives shading: compare chromaticity, not raw RGB.
+
+Diffuse shading scales a surface's red, green and blue together, so the chromaticity r/(r+g+b),
+g/(r+g+b) of a fruit stays put from its lit side to its shaded side, while a brown branch (the same hue
+as an orange, but with more blue) and green leaves sit elsewhere. Pixels too dark to have a reliable
+chromaticity, or too grey (specular highlights, bark), match nothing.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.types import SpeciesPrior
+
+MIN_BRIGHTNESS = 18.0
+"""Sum of the three 8-bit channels below which a pixel is too dark to classify."""
+
+
+def chromaticity(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(..., 2) chromaticity (r, g) of 8-bit or 0..1 RGB, and the channel sum."""
+    x = rgb.astype(np.float32)
+    total = x.sum(axis=-1)
+    safe = np.maximum(total, 1e-6)
+    return np.stack([x[..., 0] / safe, x[..., 1] / safe], axis=-1), total
+
+
+def species_labels(rgb: np.ndarray, priors: tuple[SpeciesPrior, ...], tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel: the index of the nearest species colour within ``tolerance`` (-1 for none) and its score.
+
+    ``score`` is 1 at the prior's chromaticity and falls linearly to 0 at ``tolerance``.
+    """
+    chroma, total = chromaticity(rgb)
+    h, w = rgb.shape[:2]
+    labels = np.full((h, w), -1, dtype=np.int16)
+    best = np.full((h, w), np.inf, dtype=np.float32)
+    for i, prior in enumerate(priors):
+        ref, _ = chromaticity(np.asarray(prior.colour_rgb, dtype=np.float32))
+        dist = np.linalg.norm(chroma - ref, axis=-1)
+        closer = dist < best
+        best[closer] = dist[closer]
+        labels[closer] = i
+    ok = (best < tolerance) & (total > MIN_BRIGHTNESS)
+    labels[~ok] = -1
+    score = np.clip(1.0 - best / tolerance, 0.0, 1.0)
+    score[~ok] = 0.0
+    return labels, score

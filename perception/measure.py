@@ -1,0 +1,155 @@
+"""Measure one detected fruit: centre, size, box, volume, weight, rotative surface, free space.
+
+The fruit's pixels are back-projected to 3-D with the metric depth and a sphere (or, for elongated
+species, a spheroid) is fitted to that surface. The fit places the centre a radius behind the visible
+cap, which pixel-centroid methods get wrong by up to a radius. Everything leaves in the world frame.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from perception.camera import back_project, transform
+from perception.fit import SphereFit, fit_sphere, fit_spheroid
+from perception.free_space import FreeSpaceSettings, free_space
+from perception.types import Detection, Frame, Measurement, SpeciesPrior
+from workcell.errors import WorkcellError
+
+log = logging.getLogger(__name__)
+
+
+class MeasurementError(WorkcellError):
+    """A blob whose pixels do not fix a fruit-like shape (too few points, a flat patch, ...)."""
+
+
+@dataclass(frozen=True)
+class MeasureSettings:
+    min_points: int = 20
+    """Fewer surface points than this cannot fix a sphere reliably."""
+    spheroid_aspect_threshold: float = 1.1
+    """Fit a spheroid instead of a sphere when the species' nominal aspect ratio exceeds this."""
+    rotative_rms_fraction: float = 0.04
+    """a4 holds when the fit's RMS residual is below this share of the radius (bodies of revolution)."""
+    size_margin: float = 0.25
+    """A diameter beyond the species' range by more than this fraction is flagged size_outside_prior."""
+    free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
+
+
+def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...] | list[SpeciesPrior],
+            settings: MeasureSettings | None = None) -> Measurement:
+    """Measure ``detection``; raises :class:`MeasurementError` when the pixels do not fix a fruit."""
+    settings = settings or MeasureSettings()
+    prior = next((p for p in priors if p.name == detection.species), None)
+    if prior is None:
+        raise MeasurementError(f"no prior for species {detection.species!r}")
+    rows, cols = np.nonzero(detection.mask)
+    if len(rows) < settings.min_points:
+        raise MeasurementError(f"only {len(rows)} surface points")
+    pts_cam = back_project(frame.depth_m, frame.intrinsic_cv, rows, cols)
+    flags: list[str] = []
+    try:
+        sphere = fit_sphere(pts_cam)
+    except ValueError as exc:
+        raise MeasurementError(str(exc)) from None
+    if sphere.centre[2] <= 0 or sphere.radius_m > 0.5:
+        raise MeasurementError("fitted sphere is implausible (behind the camera or huge)")
+
+    centre_cam = sphere.centre
+    equatorial_m = polar_m = sphere.radius_m
+    rms = sphere.rms_m
+    axis_cam = None
+    if prior.aspect_ratio > settings.spheroid_aspect_threshold:
+        axis_guess = _image_major_axis(rows, cols, pts_cam, sphere)
+        try:
+            spheroid = fit_spheroid(pts_cam, sphere, axis_guess, prior.aspect_ratio)
+            if 0.0 < spheroid.equatorial_radius_m < 0.5 and 0.0 < spheroid.polar_radius_m < 0.5:
+                centre_cam, axis_cam = spheroid.centre, spheroid.axis
+                equatorial_m, polar_m, rms = (spheroid.equatorial_radius_m, spheroid.polar_radius_m,
+                                              spheroid.rms_m)
+        except (ValueError, np.linalg.LinAlgError):
+            flags.append("spheroid_fit_failed")
+
+    diameter_m = 2.0 * equatorial_m
+    dims = tuple(sorted((2.0 * polar_m, 2.0 * equatorial_m, 2.0 * equatorial_m), reverse=True))
+    volume_m3 = 4.0 / 3.0 * np.pi * equatorial_m**2 * polar_m
+    centre_world = transform(frame.world_from_camera, centre_cam[None])[0]
+    visible = _visible_fraction(detection.mask, frame, centre_cam, equatorial_m, polar_m, axis_cam)
+
+    if detection.cut_by_border:
+        flags.append("cut_by_border")
+    if len(rows) < 4 * settings.min_points:
+        flags.append("few_points")
+    lo = prior.diameter_min_m * (1.0 - settings.size_margin)
+    hi = prior.diameter_max_m * (1.0 + settings.size_margin)
+    if not lo <= diameter_m <= hi:
+        flags.append("size_outside_prior")
+    rotative = bool(rms <= settings.rotative_rms_fraction * equatorial_m)
+    if not rotative:
+        flags.append("poor_fit")
+
+    clearances = free_space(frame, detection.mask, centre_world, equatorial_m, settings.free_space)
+    weight_kg = volume_m3 * prior.density_kg_m3
+    confidence = float(
+        np.clip(visible, 0.0, 1.0) ** 0.5
+        * detection.colour_score ** 0.25
+        * float(np.exp(-rms / max(0.02 * equatorial_m, 1e-6)))
+        * sphere.inlier_fraction
+        * (0.5 if "size_outside_prior" in flags else 1.0)
+    )
+    return Measurement(
+        species=prior.name,
+        centre_world_m=tuple(float(v) for v in centre_world),
+        diameter_m=float(diameter_m),
+        dims_m=tuple(float(v) for v in dims),
+        volume_m3=float(volume_m3),
+        weight_kg=float(weight_kg),
+        rotative=rotative,
+        free_space=any(c.free for c in clearances),
+        free_directions=clearances,
+        confidence=confidence,
+        visible_fraction=float(visible),
+        fit_rms_m=float(rms),
+        flags=tuple(flags),
+    )
+
+
+def _image_major_axis(rows: np.ndarray, cols: np.ndarray, pts_cam: np.ndarray, sphere: SphereFit) -> np.ndarray:
+    """A first guess of an elongated fruit's axis: the blob's long image axis, in the camera frame."""
+    q = pts_cam - pts_cam.mean(axis=0)
+    _, _, vt = np.linalg.svd(q[:, :2], full_matrices=False)
+    axis = np.r_[vt[0], 0.0]
+    return axis / np.linalg.norm(axis)
+
+
+def _visible_fraction(mask: np.ndarray, frame: Frame, centre_cam: np.ndarray, equatorial_m: float,
+                      polar_m: float, axis_cam: np.ndarray | None) -> float:
+    """Visible pixels over the pixels the fitted shape would cover unoccluded and uncropped."""
+    k = frame.intrinsic_cv
+    z = centre_cam[2]
+    r_out = max(equatorial_m, polar_m)
+    if z <= r_out:
+        return 0.0
+    half = k[0, 0] * r_out / np.sqrt(z**2 - r_out**2) + 2.0
+    u0 = k[0, 0] * centre_cam[0] / z + k[0, 2]
+    v0 = k[1, 1] * centre_cam[1] / z + k[1, 2]
+    us = np.arange(np.floor(u0 - half), np.ceil(u0 + half) + 1)
+    vs = np.arange(np.floor(v0 - half), np.ceil(v0 + half) + 1)
+    uu, vv = np.meshgrid(us, vs)
+    d = np.stack([(uu - k[0, 2]) / k[0, 0], (vv - k[1, 2]) / k[1, 1], np.ones_like(uu)], axis=-1).reshape(-1, 3)
+    # Ray-ellipsoid test: x = t d hits (x - c)^T M (x - c) = 1 when the discriminant is >= 0.
+    if axis_cam is None:
+        m = np.eye(3) / equatorial_m**2
+    else:
+        u = np.asarray(axis_cam, dtype=float)
+        m = (np.eye(3) - np.outer(u, u)) / equatorial_m**2 + np.outer(u, u) / polar_m**2
+    dm = d @ m
+    b = dm @ centre_cam
+    a = (dm * d).sum(axis=1)
+    cc = centre_cam @ m @ centre_cam - 1.0
+    covered = int(((b * b - a * cc) >= 0).sum())
+    if covered == 0:
+        return 0.0
+    return float(min(1.0, mask.sum() / covered))
