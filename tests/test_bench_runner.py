@@ -59,6 +59,21 @@ def test_dask_local_cluster_gives_the_same_documents_as_the_process_pool(in_turn
     assert results == in_turn
 
 
+def test_dask_runs_on_a_given_scheduler_address(in_turn):
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                      dashboard_address=None) as cluster:
+        stats, results = _collect(RunnerConfig("dask", 1, scheduler=cluster.scheduler_address), seeds=SEEDS[:4])
+    assert stats.workers == 2  # the cluster's workers, not the --workers asked for a LocalCluster
+    assert results == {s: in_turn[s] for s in SEEDS[:4]}
+
+
+def test_an_unreachable_scheduler_is_an_input_error():
+    with pytest.raises(InputError, match="--scheduler"):
+        _collect(RunnerConfig("dask", 1, scheduler="tcp://127.0.0.1:9", connect_timeout_s=1.0), seeds=[0])
+
+
 def test_a_failing_episode_is_recorded_and_the_others_finish():
     stats, results = _collect(RunnerConfig("process", 2), failing_episode, seeds=[1, 2, 3, 4])
     assert sorted(results) == [1, 2, 4]

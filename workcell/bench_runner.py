@@ -48,6 +48,8 @@ class RunnerConfig:
     """Worker processes (for ``dask`` without a scheduler: the LocalCluster's workers)."""
     scheduler: str | None = None
     """Address of a running Dask scheduler (``tcp://127.0.0.1:8786``); None starts a LocalCluster."""
+    connect_timeout_s: float = 20.0
+    """How long to try reaching the Dask scheduler before giving up."""
 
     def __post_init__(self) -> None:
         if self.backend not in BACKENDS:
@@ -216,7 +218,7 @@ def _run_dask(
         )
     try:
         try:
-            client = Client(cluster if cluster is not None else config.scheduler, timeout="20s")
+            client = Client(cluster if cluster is not None else config.scheduler, timeout=f"{config.connect_timeout_s}s")
         except (OSError, TimeoutError) as exc:
             raise InputError("--scheduler", None, f"cannot reach Dask scheduler {config.scheduler}: {exc}") from None
         with client:
