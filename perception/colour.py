@@ -8,6 +8,8 @@ chromaticity, or too grey (specular highlights, bark), match nothing.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from perception.types import SpeciesPrior
@@ -24,15 +26,22 @@ def chromaticity(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([x[..., 0] / safe, x[..., 1] / safe], axis=-1), total
 
 
-def species_labels(rgb: np.ndarray, priors: tuple[SpeciesPrior, ...], tolerance: float) -> tuple[np.ndarray, np.ndarray]:
-    """Per pixel: the index of the nearest species colour within ``tolerance`` (-1 for none) and its score.
+_BITS = 5
+"""Bits kept per channel for the lookup table (32,768 colours; chromaticity resolution ~1/100)."""
 
-    ``score`` is 1 at the prior's chromaticity and falls linearly to 0 at ``tolerance``.
-    """
+
+def species_lut(priors: tuple[SpeciesPrior, ...], tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Label and score for every quantised colour, so labelling a frame is one table lookup per pixel."""
+    levels = np.arange(1 << _BITS, dtype=np.float32) * (256 >> _BITS) + (128 >> _BITS)
+    r, g, b = np.meshgrid(levels, levels, levels, indexing="ij")
+    labels, score = _classify(np.stack([r, g, b], axis=-1).reshape(-1, 3), priors, tolerance)
+    return labels, score
+
+
+def _classify(rgb: np.ndarray, priors: tuple[SpeciesPrior, ...], tolerance: float) -> tuple[np.ndarray, np.ndarray]:
     chroma, total = chromaticity(rgb)
-    h, w = rgb.shape[:2]
-    labels = np.full((h, w), -1, dtype=np.int16)
-    best = np.full((h, w), np.inf, dtype=np.float32)
+    labels = np.full(chroma.shape[:-1], -1, dtype=np.int16)
+    best = np.full(chroma.shape[:-1], np.inf, dtype=np.float32)
     for i, prior in enumerate(priors):
         ref, _ = chromaticity(np.asarray(prior.colour_rgb, dtype=np.float32))
         dist = np.linalg.norm(chroma - ref, axis=-1)
@@ -41,6 +50,23 @@ def species_labels(rgb: np.ndarray, priors: tuple[SpeciesPrior, ...], tolerance:
         labels[closer] = i
     ok = (best < tolerance) & (total > MIN_BRIGHTNESS)
     labels[~ok] = -1
-    score = np.clip(1.0 - best / tolerance, 0.0, 1.0)
+    score = np.clip(1.0 - best / tolerance, 0.0, 1.0).astype(np.float32)
     score[~ok] = 0.0
     return labels, score
+
+
+def species_labels(rgb: np.ndarray, priors: tuple[SpeciesPrior, ...], tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per pixel: the index of the nearest species colour within ``tolerance`` (-1 for none) and its score.
+
+    ``score`` is 1 at the prior's chromaticity and falls linearly to 0 at ``tolerance``.
+    """
+    lut_labels, lut_score = _cached_lut(tuple(priors), float(tolerance))
+    shift = 8 - _BITS
+    q = rgb >> shift
+    index = (q[..., 0].astype(np.int32) << (2 * _BITS)) | (q[..., 1].astype(np.int32) << _BITS) | q[..., 2]
+    return lut_labels[index], lut_score[index]
+
+
+@functools.lru_cache(maxsize=8)
+def _cached_lut(priors: tuple[SpeciesPrior, ...], tolerance: float) -> tuple[np.ndarray, np.ndarray]:
+    return species_lut(priors, tolerance)

@@ -86,7 +86,7 @@ def detect(frame: Frame, priors: tuple[SpeciesPrior, ...] | list[SpeciesPrior],
                 blob = _to_detection(part, x, y, frame, prior, score, r_px, settings)
                 if blob is not None:
                     detections.append(blob)
-    detections.sort(key=lambda d: -int(d.mask.sum()))
+    detections.sort(key=lambda d: -d.area_px)
     return detections
 
 
@@ -140,15 +140,14 @@ def _to_detection(part: np.ndarray, x0: int, y0: int, frame: Frame, prior: Speci
         if ev[0] <= 1e-9 or np.sqrt(ev[1] / ev[0]) > settings.max_elongation:
             return None
     h, w = frame.height_px, frame.width_px
-    mask = np.zeros((h, w), dtype=bool)
-    mask[y0 + ys, x0 + xs] = True
     bx, by = int(x0 + xs.min()), int(y0 + ys.min())
     bw, bh = int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
+    mask = np.ascontiguousarray(part[by - y0:by - y0 + bh, bx - x0:bx - x0 + bw])
     cut = bx == 0 or by == 0 or bx + bw >= w or by + bh >= h
     return Detection(
         species=prior.name,
         mask=mask,
         bbox_px=(bx, by, bw, bh),
-        colour_score=float(score[mask].mean()),
+        colour_score=float(score[by:by + bh, bx:bx + bw][mask].mean()),
         cut_by_border=bool(cut),
     )

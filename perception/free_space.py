@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.camera import back_project, transform
-from perception.types import ApproachClearance, Frame
+from perception.types import ApproachClearance, Detection, Frame
 
 
 @dataclass(frozen=True)
@@ -64,13 +64,13 @@ def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m
     return float(max(0.0, t[blocking].min() - radius_m))
 
 
-def free_space(frame: Frame, own_mask: np.ndarray, centre_world: np.ndarray, radius_m: float,
+def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m: float,
                settings: FreeSpaceSettings | None = None,
                pushable_mask: np.ndarray | None = None) -> tuple[ApproachClearance, ...]:
-    """Clearance of every approach direction for the fruit whose pixels are ``own_mask``."""
+    """Clearance of every approach direction for the fruit ``own`` (its own pixels never block)."""
     settings = settings or FreeSpaceSettings()
     centre_world = np.asarray(centre_world, dtype=float)
-    points = _points_near(frame, own_mask, centre_world, settings.approach_length_m + settings.hand_radius_m,
+    points = _points_near(frame, own, centre_world, settings.approach_length_m + settings.hand_radius_m,
                           pushable_mask if settings.ignore_leaves else None)
     cam_pos = frame.world_from_camera[:3, 3]
     out = []
@@ -82,7 +82,7 @@ def free_space(frame: Frame, own_mask: np.ndarray, centre_world: np.ndarray, rad
     return tuple(out)
 
 
-def _points_near(frame: Frame, own_mask: np.ndarray, centre_world: np.ndarray, reach_m: float,
+def _points_near(frame: Frame, own: Detection, centre_world: np.ndarray, reach_m: float,
                  pushable_mask: np.ndarray | None) -> np.ndarray:
     """World points of the pixels within ``reach_m`` of the centre, minus the fruit's own pixels."""
     k = frame.intrinsic_cv
@@ -100,7 +100,11 @@ def _points_near(frame: Frame, own_mask: np.ndarray, centre_world: np.ndarray, r
         y0, y1 = int(max(0, np.floor(v - half_v))), int(min(h, np.ceil(v + half_v) + 1))
     if x0 >= x1 or y0 >= y1:
         return np.zeros((0, 3))
-    window = np.isfinite(frame.depth_m[y0:y1, x0:x1]) & ~own_mask[y0:y1, x0:x1]
+    window = np.isfinite(frame.depth_m[y0:y1, x0:x1])
+    bx, by, bw, bh = own.bbox_px
+    ox0, oy0, ox1, oy1 = max(bx, x0), max(by, y0), min(bx + bw, x1), min(by + bh, y1)
+    if ox0 < ox1 and oy0 < oy1:
+        window[oy0 - y0:oy1 - y0, ox0 - x0:ox1 - x0] &= ~own.mask[oy0 - by:oy1 - by, ox0 - bx:ox1 - bx]
     if pushable_mask is not None:
         window &= ~pushable_mask[y0:y1, x0:x1]
     rows, cols = np.nonzero(window)

@@ -45,7 +45,7 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     prior = next((p for p in priors if p.name == detection.species), None)
     if prior is None:
         raise MeasurementError(f"no prior for species {detection.species!r}")
-    rows, cols = np.nonzero(detection.mask)
+    rows, cols = detection.pixels()
     if len(rows) < settings.min_points:
         raise MeasurementError(f"only {len(rows)} surface points")
     pts_cam = back_project(frame.depth_m, frame.intrinsic_cv, rows, cols)
@@ -76,7 +76,7 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     dims = tuple(sorted((2.0 * polar_m, 2.0 * equatorial_m, 2.0 * equatorial_m), reverse=True))
     volume_m3 = 4.0 / 3.0 * np.pi * equatorial_m**2 * polar_m
     centre_world = transform(frame.world_from_camera, centre_cam[None])[0]
-    visible = _visible_fraction(detection.mask, frame, centre_cam, equatorial_m, polar_m, axis_cam)
+    visible = _visible_fraction(detection.area_px, frame, centre_cam, equatorial_m, polar_m, axis_cam)
 
     if detection.cut_by_border:
         flags.append("cut_by_border")
@@ -90,7 +90,7 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     if not rotative:
         flags.append("poor_fit")
 
-    clearances = free_space(frame, detection.mask, centre_world, equatorial_m, settings.free_space)
+    clearances = free_space(frame, detection, centre_world, equatorial_m, settings.free_space)
     weight_kg = volume_m3 * prior.density_kg_m3
     confidence = float(
         np.clip(visible, 0.0, 1.0) ** 0.5
@@ -124,7 +124,7 @@ def _image_major_axis(rows: np.ndarray, cols: np.ndarray, pts_cam: np.ndarray, s
     return axis / np.linalg.norm(axis)
 
 
-def _visible_fraction(mask: np.ndarray, frame: Frame, centre_cam: np.ndarray, equatorial_m: float,
+def _visible_fraction(area_px: int, frame: Frame, centre_cam: np.ndarray, equatorial_m: float,
                       polar_m: float, axis_cam: np.ndarray | None) -> float:
     """Visible pixels over the pixels the fitted shape would cover unoccluded and uncropped."""
     k = frame.intrinsic_cv
@@ -152,4 +152,4 @@ def _visible_fraction(mask: np.ndarray, frame: Frame, centre_cam: np.ndarray, eq
     covered = int(((b * b - a * cc) >= 0).sum())
     if covered == 0:
         return 0.0
-    return float(min(1.0, mask.sum() / covered))
+    return float(min(1.0, area_px / covered))

@@ -70,8 +70,9 @@ def perceive_frame(frame: Frame, priors: tuple[SpeciesPrior, ...] | list[Species
 def _species_by_size(det: Detection, m: Measurement, frame: Frame, priors: tuple[SpeciesPrior, ...],
                      settings: PerceptionSettings) -> SpeciesPrior | None:
     """Among species whose colour matches the blob, the one whose size range best explains the diameter."""
-    chroma, _ = chromaticity(frame.rgb[det.mask])
-    mean_chroma = chroma.mean(axis=0)
+    x, y, w, h = det.bbox_px
+    mean_rgb = frame.rgb[y:y + h, x:x + w][det.mask].astype(np.float32).mean(axis=0)
+    mean_chroma, _ = chromaticity(mean_rgb)
     tol = settings.detector.colour_tolerance
     candidates = []
     for prior in priors:

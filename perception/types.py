@@ -66,13 +66,29 @@ class Detection:
 
     species: str
     mask: np.ndarray
-    """(H, W) bool: the pixels of this fruit (from colour and depth only)."""
+    """(height, width) bool over ``bbox_px``: the pixels of this fruit (from colour and depth only)."""
     bbox_px: tuple[int, int, int, int]
-    """x, y, width, height of the mask's bounding box."""
+    """x, y, width, height of the mask's bounding box in the frame."""
     colour_score: float
     """Mean colour similarity of the pixels to the species prior, 0..1."""
     cut_by_border: bool
     """The blob touches the image border, so part of the fruit may lie outside the picture."""
+
+    @property
+    def area_px(self) -> int:
+        return int(self.mask.sum())
+
+    def pixels(self) -> tuple[np.ndarray, np.ndarray]:
+        """Frame rows and columns of the fruit's pixels."""
+        rows, cols = np.nonzero(self.mask)
+        return rows + self.bbox_px[1], cols + self.bbox_px[0]
+
+    def full_mask(self, height_px: int, width_px: int) -> np.ndarray:
+        """The mask as a frame-sized boolean image."""
+        out = np.zeros((height_px, width_px), dtype=bool)
+        x, y, w, h = self.bbox_px
+        out[y:y + h, x:x + w] = self.mask
+        return out
 
 
 @dataclass(frozen=True)

@@ -16,6 +16,15 @@ import numpy as np
 import pybullet as p
 
 
+def _midpoint(vs: list[np.ndarray], midpoints: dict[tuple[int, int], int], a: int, b: int) -> int:
+    key = (min(a, b), max(a, b))
+    if key not in midpoints:
+        m = vs[a] + vs[b]
+        vs.append(m / np.linalg.norm(m))
+        midpoints[key] = len(vs) - 1
+    return midpoints[key]
+
+
 @cache
 def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
     t = (1.0 + 5.0**0.5) / 2.0
@@ -26,19 +35,10 @@ def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
              (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
     vs = [np.array(v, dtype=float) / np.linalg.norm(v) for v in verts]
     for _ in range(subdivisions):
-        cache_mid: dict[tuple[int, int], int] = {}
-
-        def mid(a: int, b: int) -> int:
-            key = (min(a, b), max(a, b))
-            if key not in cache_mid:
-                m = vs[a] + vs[b]
-                vs.append(m / np.linalg.norm(m))
-                cache_mid[key] = len(vs) - 1
-            return cache_mid[key]
-
+        midpoints: dict[tuple[int, int], int] = {}
         new = []
         for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            ab, bc, ca = (_midpoint(vs, midpoints, i, j) for i, j in ((a, b), (b, c), (c, a)))
             new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
         faces = new
     return np.array(vs), np.array(faces, dtype=np.int32)
