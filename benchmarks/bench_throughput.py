@@ -16,6 +16,7 @@ import argparse
 import os
 import sys
 
+from benchmarks.bench_quiet import wait_for_quiet
 from scenarios import shipped_names
 from workcell.bench_runner import RunnerConfig, seed_schedule
 from workcell.commands.bench import bench, scenario_identity
@@ -46,7 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", default=",".join(shipped_names()))
     parser.add_argument("--dask", action="store_true", help="also run a 2-worker Dask LocalCluster")
     parser.add_argument("--json", metavar="PATH")
+    parser.add_argument("--quiet-load", type=float, default=None, metavar="L",
+                        help="first wait (up to 10 min) until the 1-minute load average is below L")
     args = parser.parse_args(argv)
+    if args.quiet_load is not None:
+        print(f"load average {wait_for_quiet(args.quiet_load, 600.0):.2f} when starting")
 
     figures: dict[str, dict] = {}
     for scenario in [s for s in args.scenarios.split(",") if s]:
