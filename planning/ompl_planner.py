@@ -1,0 +1,338 @@
+"""Joint-space motion planning with OMPL around an injected validity function.
+
+OMPL sees a box-bounded ``RealVectorStateSpace`` (one dimension per joint, the URDF's limits) and a
+Python ``is_valid(q) -> bool``; it never sees a simulator (the pybullet-planning seam). Every OMPL
+object lives inside one :func:`plan` call, so nothing leaks at interpreter exit.
+
+Determinism. OMPL's random numbers come from a process-wide seed generator: :func:`plan` reseeds it
+from the caller's ``seed`` before it creates any OMPL object, so the space's samplers, the planner
+and the simplifier draw the same numbers every time. A planner that stops on its own (RRTConnect,
+KPIECE1: first exact solution) or on ``max_iterations`` then returns the same path bit for bit. Two
+things are not reproducible and are documented rather than hidden: an anytime planner (RRT*, BIT*)
+stopped by the wall-clock limit, and PRM, whose OMPL implementation looks for a solution in a second
+thread while the roadmap grows.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+import time
+from collections.abc import Callable, Iterator, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from planning.results import PlanFailure, PlanResult
+from planning.verify import recheck_path
+
+log = logging.getLogger(__name__)
+
+ValidityFn = Callable[[np.ndarray], bool]
+
+BOUNDS_TOLERANCE = 1e-9
+"""Start/goal this far outside the limits are clipped (float noise from FK/IK); further is an error."""
+
+
+@dataclass(frozen=True)
+class PlannerInfo:
+    """A planner chosen by name: OMPL's class name, and whether it improves a solution until the limit."""
+
+    ompl_class: str
+    anytime: bool
+    threaded: bool = False
+
+
+PLANNERS: dict[str, PlannerInfo] = {
+    "RRTConnect": PlannerInfo("RRTConnect", anytime=False),
+    "RRT": PlannerInfo("RRT", anytime=False),
+    "RRT*": PlannerInfo("RRTstar", anytime=True),
+    "PRM": PlannerInfo("PRM", anytime=False, threaded=True),
+    "BIT*": PlannerInfo("BITstar", anytime=True),
+    "KPIECE1": PlannerInfo("KPIECE1", anytime=False),
+}
+"""Planners by the name users type. Aliases below accept OMPL's spelling (``RRTstar``, ``BITstar``)."""
+
+SIMPLIFY_MODES = (True, False, "fast", "full")
+
+_ALIASES = {name.lower(): name for name in PLANNERS} | {
+    info.ompl_class.lower(): name for name, info in PLANNERS.items()
+}
+
+
+def planner_names() -> list[str]:
+    return list(PLANNERS)
+
+
+def canonical_planner_name(name: str) -> str | None:
+    """``'rrtstar'`` -> ``'RRT*'``; None for a name no planner has."""
+    return _ALIASES.get(str(name).strip().lower())
+
+
+@contextlib.contextmanager
+def _ompl_log_level(level_name: str) -> Iterator[None]:
+    """Set OMPL's (process-wide, stderr) log level for the duration of a call, then restore it."""
+    from ompl import util as ou
+
+    previous = ou.getLogLevel()
+    ou.setLogLevel(getattr(ou.LogLevel, level_name))
+    try:
+        yield
+    finally:
+        ou.setLogLevel(previous)
+
+
+def ompl_seed(seed: int) -> int:
+    """Map any caller seed (0 included, which OMPL ignores) to a nonzero 31-bit OMPL seed."""
+    state = np.random.SeedSequence(int(seed)).generate_state(1, dtype=np.uint32)[0]
+    return int(state % (2**31 - 1)) + 1
+
+
+class _GuardedValidity:
+    """Wraps the caller's validity function: counts calls, turns an exception into 'invalid + stop'."""
+
+    def __init__(self, is_valid: ValidityFn) -> None:
+        self._is_valid = is_valid
+        self.calls = 0
+        self.error: BaseException | None = None
+
+    def __call__(self, q: np.ndarray) -> bool:
+        if self.error is not None:
+            return False
+        self.calls += 1
+        try:
+            return bool(self._is_valid(q))
+        except Exception as exc:  # a fault in the checker is an outcome, never an exception out of plan()
+            log.exception("validity function raised at q=%s", q)
+            self.error = exc
+            return False
+
+
+def _as_vector(value: object, dof: int | None, what: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float)
+    if arr.ndim != 1 or (dof is not None and arr.shape[0] != dof) or arr.shape[0] == 0:
+        want = f"{dof} values" if dof is not None else "a non-empty 1-D vector"
+        raise ValueError(f"{what} must be {want}, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{what} contains NaN or infinity")
+    return arr
+
+
+def _check_bounds(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[np.ndarray, list[int]]:
+    """Clip float noise; return the joints truly outside their limits."""
+    outside = [int(j) for j in np.flatnonzero((q < lower - BOUNDS_TOLERANCE) | (q > upper + BOUNDS_TOLERANCE))]
+    return np.clip(q, lower, upper), outside
+
+
+def plan(
+    start_q: Sequence[float],
+    goal_q: Sequence[float],
+    is_valid: ValidityFn,
+    lower: Sequence[float],
+    upper: Sequence[float],
+    *,
+    planner: str = "RRTConnect",
+    time_limit_s: float = 1.0,
+    resolution: float = 0.01,
+    simplify: bool | str = True,
+    seed: int = 0,
+    max_iterations: int | None = None,
+    try_direct: bool = True,
+    lever_arms_m: Sequence[float] | None = None,
+    verify_tcp_step_m: float = 0.005,
+) -> PlanResult:
+    """Plan a collision-free joint-space path from ``start_q`` to ``goal_q``.
+
+    ``resolution`` is OMPL's longest valid segment in joint space (the same units as q): motions are
+    checked at states no further apart than this (see :func:`planning.verify.joint_step_for_tcp` to
+    derive it from a TCP distance). ``time_limit_s`` bounds the solve; simplification gets its own
+    budget of the same length. ``simplify`` is ``True``/``"fast"`` (OMPL's vertex reduction and rope
+    shortcutting: most of the gain for a fraction of the checks), ``"full"`` (OMPL's whole
+    ``PathSimplifier.simplify``, incl. B-spline smoothing) or ``False``. ``max_iterations`` additionally stops the planner after that many
+    iterations (makes anytime planners reproducible). With ``try_direct`` the straight joint-space
+    motion is checked first and returned when free. When ``lever_arms_m`` is given every returned
+    path is re-checked so the TCP moves at most ``verify_tcp_step_m`` between checked states.
+
+    Never raises for a bad request or an infeasible problem: returns ``PlanResult(ok=False, ...)``.
+    """
+    t0 = time.perf_counter()
+    name = canonical_planner_name(planner) if isinstance(planner, str) else None
+    label = name or str(planner)
+    try:
+        lower_v = _as_vector(lower, None, "lower")
+        dof = lower_v.shape[0]
+        upper_v = _as_vector(upper, dof, "upper")
+        start_v = _as_vector(start_q, dof, "start_q")
+        goal_v = _as_vector(goal_q, dof, "goal_q")
+        if np.any(upper_v <= lower_v):
+            raise ValueError("every upper limit must exceed its lower limit")
+        if name is None:
+            raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
+        for value, what in ((time_limit_s, "time_limit_s"), (resolution, "resolution"),
+                            (verify_tcp_step_m, "verify_tcp_step_m")):
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{what} must be a positive finite number, got {value!r}")
+        if simplify not in SIMPLIFY_MODES:
+            raise ValueError(f"simplify must be one of {SIMPLIFY_MODES}, got {simplify!r}")
+        if max_iterations is not None and (not isinstance(max_iterations, int) or max_iterations < 1):
+            raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
+        arms = None if lever_arms_m is None else _as_vector(lever_arms_m, dof, "lever_arms_m")
+    except (TypeError, ValueError) as exc:
+        dof_guess = int(np.size(start_q)) if np.ndim(start_q) == 1 else 0
+        return PlanResult.failed(PlanFailure.INVALID_INPUT, str(exc), label, dof_guess,
+                                 time.perf_counter() - t0)
+
+    def failed(failure: PlanFailure, reason: str, checks: int = 0, status: str = "") -> PlanResult:
+        log.debug("plan %s failed: %s (%s)", label, failure.value, reason)
+        return PlanResult.failed(failure, reason, label, dof, time.perf_counter() - t0, checks, status)
+
+    start_v, start_out = _check_bounds(start_v, lower_v, upper_v)
+    if start_out:
+        return failed(PlanFailure.START_OUT_OF_BOUNDS, f"start outside the joint limits at joints {start_out}")
+    goal_v, goal_out = _check_bounds(goal_v, lower_v, upper_v)
+    if goal_out:
+        return failed(PlanFailure.GOAL_OUT_OF_BOUNDS, f"goal outside the joint limits at joints {goal_out}")
+
+    guard = _GuardedValidity(is_valid)
+    if not guard(start_v):
+        if guard.error is not None:
+            return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls)
+        return failed(PlanFailure.START_IN_COLLISION, "the start configuration is in collision", guard.calls)
+    if not guard(goal_v):
+        if guard.error is not None:
+            return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls)
+        return failed(PlanFailure.GOAL_IN_COLLISION, "the goal configuration is in collision", guard.calls)
+
+    ompl_level = "LOG_DEBUG" if log.isEnabledFor(logging.DEBUG) else "LOG_ERROR"
+    with _ompl_log_level(ompl_level):
+        solved = _solve(start_v, goal_v, guard, lower_v, upper_v, PLANNERS[name], time_limit_s, resolution,
+                        simplify, seed, max_iterations, try_direct)
+    if guard.error is not None:
+        return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls,
+                      solved.status)
+    if solved.path_q is None:
+        return failed(PlanFailure.TIMEOUT, f"{label} found no exact solution within {time_limit_s:g} s"
+                      + (f" / {max_iterations} iterations" if max_iterations else "")
+                      + f" ({solved.status})", guard.calls, solved.status)
+
+    path_q = solved.path_q
+    path_q[0], path_q[-1] = start_v, goal_v  # exact endpoints (OMPL copies them; keep them bit-exact)
+    if arms is not None:
+        check = recheck_path(path_q, guard, arms, verify_tcp_step_m)
+        if guard.error is not None:
+            return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls)
+        if not check.ok:
+            return failed(PlanFailure.PATH_INVALID,
+                          f"path segment {check.segment_index} collides when re-checked at "
+                          f"{verify_tcp_step_m * 1000:g} mm TCP resolution", guard.calls, solved.status)
+    return PlanResult(
+        ok=True, path_q=path_q, failure=None, reason="", planning_time_s=time.perf_counter() - t0,
+        planner=label, path_length=_length(path_q), simplify_time_s=solved.simplify_time_s,
+        raw_path_length=solved.raw_length, validity_checks=guard.calls, status=solved.status,
+    )
+
+
+@dataclass(frozen=True)
+class _Solved:
+    path_q: np.ndarray | None
+    raw_length: float
+    simplify_time_s: float
+    status: str
+
+
+def _length(path_q: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(path_q, axis=0), axis=1))) if len(path_q) > 1 else 0.0
+
+
+def _solve(
+    start_v: np.ndarray, goal_v: np.ndarray, guard: _GuardedValidity, lower_v: np.ndarray, upper_v: np.ndarray,
+    info: PlannerInfo, time_limit_s: float, resolution: float, simplify: bool | str, seed: int,
+    max_iterations: int | None, try_direct: bool,
+) -> _Solved:
+    """Build the OMPL problem, solve, simplify. Every OMPL object is local to this call."""
+    from ompl import base as ob
+    from ompl import geometric as og
+    from ompl import util as ou
+
+    dof = start_v.shape[0]
+    with _ompl_log_level("LOG_NONE"):  # reseeding after first use makes OMPL log an error; we mean it
+        ou.RNG.setSeed(ompl_seed(seed))
+
+    space = ob.RealVectorStateSpace(dof)
+    bounds = ob.RealVectorBounds(dof)
+    for j in range(dof):
+        bounds.setLow(j, float(lower_v[j]))
+        bounds.setHigh(j, float(upper_v[j]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda state: guard(np.fromiter((state[j] for j in range(dof)), float, dof)))
+    si.setStateValidityCheckingResolution(min(1.0, resolution / space.getMaximumExtent()))
+    si.setup()
+
+    start = si.allocState()
+    goal = si.allocState()
+    for j in range(dof):
+        start[j] = float(start_v[j])
+        goal[j] = float(goal_v[j])
+
+    if try_direct and si.checkMotion(start, goal):
+        path = np.stack([start_v, goal_v])
+        return _Solved(path, _length(path), 0.0, "Direct motion valid")
+
+    ss = og.SimpleSetup(si)
+    ss.setStartAndGoalStates(start, goal)
+    planner = getattr(og, info.ompl_class)(si)
+    ss.setPlanner(planner)
+
+    if info.threaded:
+        # PRM checks for a solution in a second OMPL thread; a Python termination callback would
+        # need the GIL there while solve() holds it (deadlock), so PRM gets OMPL's own timer.
+        ptc = ob.timedPlannerTerminationCondition(time_limit_s)
+    else:
+        ptc = _budget_condition(ob, time_limit_s, max_iterations, guard)
+    status = ss.solve(ptc)
+    status_text = status.asString()
+    if guard.error is not None or not ss.haveExactSolutionPath():
+        return _Solved(None, float("nan"), 0.0, status_text)
+
+    path = og.PathGeometric(ss.getSolutionPath())
+    raw_length = path.length()
+    simplify_time_s = 0.0
+    if simplify:
+        ts = time.perf_counter()
+        simplifier = og.PathSimplifier(si)
+        budget = _budget_condition(ob, time_limit_s, None, guard)
+        if simplify == "full":
+            simplifier.simplify(path, budget)
+        else:
+            simplifier.reduceVertices(path)
+            if not budget():
+                simplifier.ropeShortcutPath(path)
+            if not budget():
+                simplifier.reduceVertices(path)
+        simplify_time_s = time.perf_counter() - ts
+    states = path.getStates()
+    path_q = np.array([[s[j] for j in range(dof)] for s in states], dtype=float)
+    return _Solved(path_q, raw_length, simplify_time_s, status_text)
+
+
+def _budget_condition(ob, time_limit_s: float, max_iterations: int | None, guard: _GuardedValidity):
+    """A termination condition on wall time and, optionally, on the number of planner iterations.
+
+    OMPL evaluates the condition once per planner iteration, so an iteration count is a budget that
+    does not depend on machine load. It also stops as soon as the validity function has failed.
+    """
+    deadline = time.perf_counter() + time_limit_s
+    calls = 0
+
+    def should_stop() -> bool:
+        nonlocal calls
+        calls += 1
+        if guard.error is not None:
+            return True
+        if max_iterations is not None and calls > max_iterations:
+            return True
+        return time.perf_counter() >= deadline
+
+    return ob.PlannerTerminationCondition(should_stop)

@@ -1,0 +1,72 @@
+"""Independent path re-checking at a bounded TCP step, and the joint step that guarantees it.
+
+OMPL checks a motion at a fixed joint-space resolution. What matters around thin branches is how far
+the *tool* moves between two checked states. For a serial chain the TCP displacement caused by a
+joint step ``dq`` is bounded by ``sum_j lever_arm_m[j] * |dq[j]|``, where ``lever_arm_m[j]`` is an
+upper bound of the distance from joint ``j``'s axis to the TCP (1 for a prismatic joint: it moves
+the TCP by exactly its own displacement). Subdividing every segment by that bound guarantees the TCP
+never moves more than ``tcp_step_m`` between two checks, whatever the configuration.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+ValidityFn = Callable[[np.ndarray], bool]
+
+
+@dataclass(frozen=True)
+class PathCheck:
+    """The outcome of re-checking a path: ``ok``, how many states were checked, where it failed."""
+
+    ok: bool
+    checks: int
+    first_invalid_q: np.ndarray | None = None
+    segment_index: int = -1
+
+
+def tcp_step_bound_m(dq: np.ndarray, lever_arms_m: np.ndarray) -> float:
+    """Upper bound of the TCP displacement (m) caused by the joint step ``dq``."""
+    return float(np.sum(np.abs(dq) * lever_arms_m))
+
+
+def joint_step_for_tcp(tcp_step_m: float, lever_arms_m: Sequence[float]) -> float:
+    """The Euclidean joint-space step that keeps the TCP displacement under ``tcp_step_m``.
+
+    By Cauchy-Schwarz ``sum_j r_j |dq_j| <= ||r||_2 ||dq||_2``, so a joint-space resolution of
+    ``tcp_step_m / ||r||_2`` (OMPL's "longest valid segment") bounds the TCP step everywhere.
+    """
+    norm = float(np.linalg.norm(np.asarray(lever_arms_m, dtype=float)))
+    if not math.isfinite(norm) or norm <= 0.0:
+        raise ValueError("lever_arms_m must contain a positive finite value")
+    return tcp_step_m / norm
+
+
+def recheck_path(
+    path_q: np.ndarray,
+    is_valid: ValidityFn,
+    lever_arms_m: Sequence[float],
+    tcp_step_m: float = 0.005,
+) -> PathCheck:
+    """Check every waypoint and enough interpolated states that the TCP moves <= ``tcp_step_m``."""
+    path_q = np.asarray(path_q, dtype=float)
+    arms = np.asarray(lever_arms_m, dtype=float)
+    checks = 0
+    if len(path_q) == 0:
+        return PathCheck(ok=False, checks=0)
+    if not is_valid(path_q[0]):
+        return PathCheck(ok=False, checks=1, first_invalid_q=path_q[0].copy(), segment_index=0)
+    checks += 1
+    for i in range(len(path_q) - 1):
+        a, b = path_q[i], path_q[i + 1]
+        n = max(1, math.ceil(tcp_step_bound_m(b - a, arms) / tcp_step_m))
+        for k in range(1, n + 1):
+            q = a + (b - a) * (k / n)
+            checks += 1
+            if not is_valid(q):
+                return PathCheck(ok=False, checks=checks, first_invalid_q=q, segment_index=i)
+    return PathCheck(ok=True, checks=checks)

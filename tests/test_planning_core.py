@@ -1,0 +1,167 @@
+"""The OMPL planner core on synthetic worlds: known solutions, no solution, typed failures, seeds."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from conftest_planning import arm_behind_pillar, cube_with_slot, wall_with_gap
+
+from planning import PlanFailure, plan, planner_names, recheck_path
+
+# Anytime planners are given an iteration budget so they stop (and repeat) independently of load.
+ITERATIONS = {"RRT*": 500, "BIT*": 5000}
+
+
+@pytest.mark.parametrize("name", planner_names())
+def test_every_planner_solves_the_wall_with_a_gap(name):
+    world = wall_with_gap(gap=True)
+    padded = world.padded(0.005)  # the planner keeps a margin of its check step; the re-check uses none
+    result = plan([0.1, 0.1], [0.9, 0.1], padded.is_valid, world.lower, world.upper, planner=name,
+                  time_limit_s=2.0, resolution=0.005, seed=1, max_iterations=ITERATIONS.get(name))
+    assert result.ok, (name, result.failure, result.reason)
+    assert result.failure is None
+    np.testing.assert_array_equal(result.path_q[0], [0.1, 0.1])
+    np.testing.assert_array_equal(result.path_q[-1], [0.9, 0.1])
+    # the only way through is over the top of the wall (y > 0.8)
+    assert result.path_q[:, 1].max() > 0.8
+    # independent dense re-check: the point moves <= 1 mm between checks
+    assert recheck_path(result.path_q, world.is_valid, [1.0, 1.0], tcp_step_m=0.001).ok
+    assert result.path_length >= 0.8 * 2 - 1e-9  # at least up-and-over: 2 x sqrt(0.4^2 + 0.7^2) > 1.6
+
+
+def test_no_solution_is_a_timeout_not_an_exception():
+    world = wall_with_gap(gap=False)
+    started = time.perf_counter()
+    result = plan([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper, time_limit_s=0.3, seed=0)
+    elapsed = time.perf_counter() - started
+    assert not result.ok
+    assert result.failure is PlanFailure.TIMEOUT
+    assert "no exact solution" in result.reason
+    assert result.path_q.shape == (0, 2)
+    assert elapsed < 3.0  # the time limit is honoured (generous bound: shared machine)
+
+
+def test_three_d_slot_and_simplification_shortens():
+    world = cube_with_slot()
+    padded = world.padded(0.005)
+    start, goal = [0.1, 0.2, 0.2], [0.9, 0.2, 0.2]
+    raw = plan(start, goal, padded.is_valid, world.lower, world.upper, resolution=0.005, seed=5, simplify=False,
+               time_limit_s=5.0)
+    simp = plan(start, goal, padded.is_valid, world.lower, world.upper, resolution=0.005, seed=5, time_limit_s=5.0)
+    assert raw.ok and simp.ok
+    assert simp.path_length <= raw.path_length + 1e-9
+    full = plan(start, goal, padded.is_valid, world.lower, world.upper, resolution=0.005, seed=5, time_limit_s=5.0,
+                simplify="full")
+    assert full.ok and full.path_length <= raw.path_length + 1e-9
+    assert simp.raw_path_length == pytest.approx(raw.path_length)
+    for r in (raw, simp):
+        assert recheck_path(r.path_q, world.is_valid, [1, 1, 1], tcp_step_m=0.001).ok
+        # it went through the hole
+        assert np.any((r.path_q[:, 1] > 0.7) & (r.path_q[:, 2] > 0.7))
+
+
+def test_planar_arm_swings_around_the_pillar():
+    arm = arm_behind_pillar()
+    start = np.array([-0.6, 0.3, 0.3])
+    goal = np.array([1.2, 0.3, 0.3])
+    assert arm.is_valid(start) and arm.is_valid(goal)
+    assert not recheck_path(np.stack([start, goal]), arm.is_valid, arm.lever_arms_m(), 0.005).ok
+    result = plan(start, goal, arm.is_valid, arm.lower, arm.upper, resolution=0.01, seed=2,
+                  lever_arms_m=arm.lever_arms_m(), verify_tcp_step_m=0.005, time_limit_s=5.0)
+    assert result.ok, result.reason
+    assert recheck_path(result.path_q, arm.is_valid, arm.lever_arms_m(), 0.002).ok
+
+
+def test_a_thin_wall_needs_a_fine_resolution():
+    """A 4 mm wall: a 5 cm check step jumps over it, a 2 mm step does not."""
+    world = wall_with_gap(gap=True, thickness=0.004)
+    coarse = plan([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper, resolution=0.05, seed=0)
+    fine = plan([0.1, 0.1], [0.9, 0.1], world.padded(0.002).is_valid, world.lower, world.upper,
+                resolution=0.002, seed=0)
+    assert coarse.ok and fine.ok
+    assert not recheck_path(coarse.path_q, world.is_valid, [1, 1], 0.001).ok  # passed through the wall
+    assert recheck_path(fine.path_q, world.is_valid, [1, 1], 0.001).ok
+    assert fine.path_q[:, 1].max() > 0.8
+
+
+def test_the_fine_recheck_catches_a_coarse_path():
+    world = wall_with_gap(gap=True, thickness=0.004)
+    result = plan([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper, resolution=0.05, seed=0,
+                  lever_arms_m=[1.0, 1.0], verify_tcp_step_m=0.001)
+    assert not result.ok
+    assert result.failure is PlanFailure.PATH_INVALID
+
+
+@pytest.mark.parametrize(
+    ("start", "goal", "failure"),
+    [
+        ([0.5, 0.5], [0.9, 0.1], PlanFailure.START_IN_COLLISION),
+        ([0.1, 0.1], [0.5, 0.5], PlanFailure.GOAL_IN_COLLISION),
+        ([1.5, 0.1], [0.9, 0.1], PlanFailure.START_OUT_OF_BOUNDS),
+        ([0.1, 0.1], [0.9, -0.2], PlanFailure.GOAL_OUT_OF_BOUNDS),
+        ([0.1, float("nan")], [0.9, 0.1], PlanFailure.INVALID_INPUT),
+        ([0.1, 0.1, 0.1], [0.9, 0.1], PlanFailure.INVALID_INPUT),
+    ],
+)
+def test_typed_failures(start, goal, failure):
+    world = wall_with_gap()
+    result = plan(start, goal, world.is_valid, world.lower, world.upper, time_limit_s=0.2)
+    assert not result.ok
+    assert result.failure is failure
+    assert result.reason
+
+
+@pytest.mark.parametrize(
+    "kwargs",
+    [{"planner": "NoSuchPlanner"}, {"time_limit_s": -1.0}, {"time_limit_s": float("nan")},
+     {"resolution": 0.0}, {"max_iterations": 0}, {"lever_arms_m": [1.0]}],
+)
+def test_bad_options_are_invalid_input(kwargs):
+    world = wall_with_gap()
+    result = plan([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper, **kwargs)
+    assert result.failure is PlanFailure.INVALID_INPUT, result
+
+
+def test_inverted_bounds_are_invalid_input():
+    result = plan([0.1, 0.1], [0.9, 0.1], lambda q: True, [0, 1], [1, 0])
+    assert result.failure is PlanFailure.INVALID_INPUT
+
+
+def test_a_raising_checker_is_an_outcome():
+    def explode(q):
+        if q[0] > 0.3:
+            raise RuntimeError("checker lost its client")
+        return True
+
+    result = plan([0.1, 0.1], [0.9, 0.1], explode, [0, 0], [1, 1], try_direct=False, time_limit_s=0.5)
+    assert result.failure is PlanFailure.CHECKER_ERROR
+    assert "checker lost its client" in result.reason
+
+
+def test_direct_motion_shortcut():
+    result = plan([0.1, 0.1], [0.3, 0.2], lambda q: True, [0, 0], [1, 1])
+    assert result.ok and result.path_q.shape == (2, 2)
+    assert result.status == "Direct motion valid"
+
+
+def test_planner_names_accept_ompl_spelling():
+    world = wall_with_gap()
+    result = plan([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper, planner="rrtstar",
+                  max_iterations=200, seed=0)
+    assert result.ok and result.planner == "RRT*"
+
+
+@pytest.mark.parametrize("name", ["RRTConnect", "KPIECE1", "RRT*", "BIT*"])
+def test_same_seed_same_path(name):
+    world = wall_with_gap()
+    args = ([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper)
+    kwargs = dict(planner=name, resolution=0.01, time_limit_s=10.0, max_iterations=ITERATIONS.get(name))
+    a = plan(*args, seed=11, **kwargs)
+    b = plan(*args, seed=11, **kwargs)
+    c = plan(*args, seed=12, **kwargs)
+    assert a.ok and b.ok and c.ok, (a.reason, b.reason, c.reason)
+    assert np.array_equal(a.path_q, b.path_q), f"{name}: same seed gave different paths"
+    assert a.validity_checks == b.validity_checks
+    assert not np.array_equal(a.path_q, c.path_q), f"{name}: different seeds gave the same path"
