@@ -1,4 +1,4 @@
-"""Least-squares shape fits to 3-D surface points: sphere (closed form + Gauss-Newton) and spheroid.
+"""Least-squares shape fits to 3-D surface points: sphere (closed form + Gauss-Newton) and ellipsoid (LM).
 
 A camera sees only the near cap of a fruit, and that cap is nearer than the centre by up to a radius,
 so averaging the points or counting pixels gives a biased centre and size. Fitting the surface itself
@@ -11,7 +11,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 
 @dataclass(frozen=True)
@@ -22,16 +21,6 @@ class SphereFit:
     rms_m: float
     """RMS of the geometric residuals of the inliers."""
     inlier_fraction: float
-
-
-@dataclass(frozen=True)
-class SpheroidFit:
-    centre: np.ndarray
-    axis: np.ndarray
-    """Unit vector of the polar (symmetry) axis."""
-    equatorial_radius_m: float
-    polar_radius_m: float
-    rms_m: float
 
 
 def fit_sphere(points: np.ndarray, iterations: int = 6, huber_m: float = 0.001) -> SphereFit:
@@ -77,34 +66,86 @@ def fit_sphere(points: np.ndarray, iterations: int = 6, huber_m: float = 0.001) 
     return SphereFit(c + mean, r, rms, float(inlier.mean()))
 
 
-def fit_spheroid(points: np.ndarray, start: SphereFit, axis_guess: np.ndarray,
-                 aspect_guess: float) -> SpheroidFit:
-    """Spheroid (an ellipsoid with two equal axes) through the points, started from a sphere fit.
+@dataclass(frozen=True)
+class EllipsoidFit:
+    centre: np.ndarray
+    rotation: np.ndarray
+    """(3, 3) columns are the unit axes, in the frame of the points."""
+    semi_axes_m: np.ndarray
+    """(3,) semi-axis lengths along the columns of ``rotation``."""
+    rms_m: float
 
-    The residual is the scaled radial distance ``a * (|p|_ellipsoid - 1)``, close to the geometric distance
-    for fruit-like aspect ratios and cheap to differentiate.
+
+def _rotation_from_vector(w: np.ndarray) -> np.ndarray:
+    theta = float(np.linalg.norm(w))
+    if theta < 1e-12:
+        return np.eye(3)
+    k = w / theta
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return np.eye(3) + np.sin(theta) * kx + (1.0 - np.cos(theta)) * (kx @ kx)
+
+
+def fit_ellipsoid(points: np.ndarray, start: SphereFit, rotation0: np.ndarray,
+                  semi_axes0: np.ndarray, max_points: int = 400, iterations: int = 60) -> EllipsoidFit:
+    """Triaxial ellipsoid through the points, from a starting orientation and size (Levenberg-Marquardt).
+
+    The residual is the first-order (Sampson) distance ``(rho - 1) / |grad rho|`` with
+    ``rho = |diag(1/a) R^T (p - c)|``: within micrometres of the point-to-surface distance for fruit
+    shapes. Parameters: centre, a rotation increment about the current axes, and log semi-axes, with
+    the analytic Jacobian (a generic solver with numeric derivatives took 20-700 ms per fruit).
     """
     pts = np.asarray(points, dtype=np.float64)
-    axis_guess = np.asarray(axis_guess, dtype=float) / np.linalg.norm(axis_guess)
-    theta0 = np.arccos(np.clip(axis_guess[2], -1.0, 1.0))
-    phi0 = np.arctan2(axis_guess[1], axis_guess[0])
-    a0 = start.radius_m / max(aspect_guess, 1e-3) ** (1.0 / 3.0)
-    x0 = np.r_[start.centre, theta0, phi0, np.log(a0), np.log(a0 * aspect_guess)]
+    if len(pts) > max_points:  # an even subsample: the fit is limited by coverage, not by point count
+        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
+    mean = pts.mean(axis=0)
+    q = pts - mean
+    c = np.asarray(start.centre, dtype=float) - mean
+    rot = np.asarray(rotation0, dtype=float).copy()
+    log_a = np.log(np.asarray(semi_axes0, dtype=float))
 
-    def unpack(x: np.ndarray) -> tuple[np.ndarray, np.ndarray, float, float]:
-        th, ph = x[3], x[4]
-        u = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
-        return x[:3], u, float(np.exp(x[5])), float(np.exp(x[6]))
+    def evaluate(c, rot, log_a):
+        a = np.exp(log_a)
+        v = (q - c) @ rot
+        local = v / a
+        rho = np.maximum(np.sqrt((local**2).sum(axis=1)), 1e-12)
+        g = np.maximum(np.linalg.norm(local / a, axis=1) / rho, 1e-12)
+        return (rho - 1.0) / g, v, local, rho, g, a
 
-    def residual(x: np.ndarray) -> np.ndarray:
-        c, u, a, b = unpack(x)
-        d = pts - c
-        par = d @ u
-        perp2 = np.maximum((d**2).sum(axis=1) - par**2, 0.0)
-        rho = np.sqrt(perp2 / a**2 + par**2 / b**2)
-        return (rho - 1.0) * min(a, b)
-
-    out = least_squares(residual, x0, loss="huber", f_scale=0.001, max_nfev=60, x_scale="jac")
-    c, u, a, b = unpack(out.x)
-    res = residual(out.x)
-    return SpheroidFit(c, u, a, b, float(np.sqrt(np.mean(res**2))))
+    res, v, local, rho, g, a = evaluate(c, rot, log_a)
+    cost = float(res @ res)
+    lam = 1e-3
+    for _ in range(iterations):
+        u = local / rho[:, None]  # d rho / d local
+        j_c = -(u / a) @ rot.T
+        ua = u / a
+        j_w = np.cross(ua, v)  # (u/a) . (v x w)  ==  ((u/a) x v) . w
+        j_a = -(local**2) / rho[:, None]
+        jac = np.c_[j_c, j_w, j_a] / g[:, None]
+        h = jac.T @ jac
+        grad = jac.T @ res
+        improved = False
+        for _ in range(8):
+            try:
+                step = np.linalg.solve(h + lam * np.diag(np.diag(h) + 1e-12), -grad)
+            except np.linalg.LinAlgError:
+                lam *= 10.0
+                continue
+            c_new = c + step[:3]
+            rot_new = rot @ _rotation_from_vector(step[3:6])
+            log_a_new = log_a + step[6:9]
+            trial = evaluate(c_new, rot_new, log_a_new)
+            new_cost = float(trial[0] @ trial[0])
+            if new_cost < cost:
+                c, rot, log_a = c_new, rot_new, log_a_new
+                res, v, local, rho, g, a = trial
+                converged = cost - new_cost < 1e-12 * max(cost, 1e-18) or np.abs(step).max() < 1e-9
+                cost = new_cost
+                lam = max(lam / 3.0, 1e-9)
+                improved = True
+                break
+            lam *= 10.0
+        if not improved or converged:
+            break
+    if not np.all(np.isfinite(a)):
+        raise ValueError("degenerate ellipsoid fit")
+    return EllipsoidFit(c + mean, rot, a, float(np.sqrt(np.mean(res**2))))

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception.camera import back_project, transform
-from perception.fit import SphereFit, fit_sphere, fit_spheroid
+from perception.fit import fit_ellipsoid, fit_sphere
 from perception.free_space import FreeSpaceSettings, free_space
 from perception.types import Detection, Frame, Measurement, SpeciesPrior
 from workcell.errors import WorkcellError
@@ -29,8 +29,6 @@ class MeasurementError(WorkcellError):
 class MeasureSettings:
     min_points: int = 20
     """Fewer surface points than this cannot fix a sphere reliably."""
-    spheroid_aspect_threshold: float = 1.1
-    """Fit a spheroid instead of a sphere when the species' nominal aspect ratio exceeds this."""
     rotative_rms_fraction: float = 0.04
     """a4 holds when the fit's RMS residual is below this share of the radius (bodies of revolution)."""
     size_margin: float = 0.25
@@ -57,26 +55,27 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     if sphere.centre[2] <= 0 or sphere.radius_m > 0.5:
         raise MeasurementError("fitted sphere is implausible (behind the camera or huge)")
 
-    centre_cam = sphere.centre
-    equatorial_m = polar_m = sphere.radius_m
-    rms = sphere.rms_m
-    axis_cam = None
-    if prior.aspect_ratio > settings.spheroid_aspect_threshold:
-        axis_guess = _image_major_axis(rows, cols, pts_cam, sphere)
-        try:
-            spheroid = fit_spheroid(pts_cam, sphere, axis_guess, prior.aspect_ratio)
-            if 0.0 < spheroid.equatorial_radius_m < 0.5 and 0.0 < spheroid.polar_radius_m < 0.5:
-                centre_cam, axis_cam = spheroid.centre, spheroid.axis
-                equatorial_m, polar_m, rms = (spheroid.equatorial_radius_m, spheroid.polar_radius_m,
-                                              spheroid.rms_m)
-        except (ValueError, np.linalg.LinAlgError):
-            flags.append("spheroid_fit_failed")
-
+    up_cam = frame.world_from_camera[:3, :3].T @ np.array([0.0, 0.0, 1.0])
+    try:
+        ell = fit_ellipsoid(pts_cam, sphere, _hanging_frame(up_cam),
+                            np.array([sphere.radius_m, sphere.radius_m, sphere.radius_m * prior.aspect_ratio]))
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise MeasurementError(f"ellipsoid fit failed: {exc}") from None
+    if not (ell.semi_axes_m.max() < 0.3 and ell.semi_axes_m.min() > 0.2 * ell.semi_axes_m.max()):
+        # A patch too small or flat to fix three axes: fall back to the sphere, and say so.
+        flags.append("sphere_fallback")
+        centre_cam, axes, polar_index, rms = sphere.centre, np.full(3, sphere.radius_m), 2, sphere.rms_m
+        rotation = np.eye(3)
+    else:
+        centre_cam, axes, rotation, rms = ell.centre, ell.semi_axes_m, ell.rotation, ell.rms_m
+        # Fruit hang from their stems: the polar (stem) axis is the fitted axis nearest the vertical.
+        polar_index = int(np.argmax(np.abs(ell.rotation.T @ up_cam)))
+    equatorial_m = float(np.delete(axes, polar_index).max())
     diameter_m = 2.0 * equatorial_m
-    dims = tuple(sorted((2.0 * polar_m, 2.0 * equatorial_m, 2.0 * equatorial_m), reverse=True))
-    volume_m3 = 4.0 / 3.0 * np.pi * equatorial_m**2 * polar_m
+    dims = tuple(sorted((2.0 * float(x) for x in axes), reverse=True))
+    volume_m3 = 4.0 / 3.0 * np.pi * float(np.prod(axes))
     centre_world = transform(frame.world_from_camera, centre_cam[None])[0]
-    visible = _visible_fraction(detection.area_px, frame, centre_cam, equatorial_m, polar_m, axis_cam)
+    visible = _visible_fraction(detection.area_px, frame, centre_cam, rotation, axes)
 
     if detection.cut_by_border:
         flags.append("cut_by_border")
@@ -116,20 +115,21 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     )
 
 
-def _image_major_axis(rows: np.ndarray, cols: np.ndarray, pts_cam: np.ndarray, sphere: SphereFit) -> np.ndarray:
-    """A first guess of an elongated fruit's axis: the blob's long image axis, in the camera frame."""
-    q = pts_cam - pts_cam.mean(axis=0)
-    _, _, vt = np.linalg.svd(q[:, :2], full_matrices=False)
-    axis = np.r_[vt[0], 0.0]
-    return axis / np.linalg.norm(axis)
+def _hanging_frame(up_cam: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the world vertical (the starting guess of the stem axis)."""
+    z = up_cam / np.linalg.norm(up_cam)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.c_[x, np.cross(z, x), z]
 
 
-def _visible_fraction(area_px: int, frame: Frame, centre_cam: np.ndarray, equatorial_m: float,
-                      polar_m: float, axis_cam: np.ndarray | None) -> float:
+def _visible_fraction(area_px: int, frame: Frame, centre_cam: np.ndarray, rotation: np.ndarray,
+                      semi_axes_m: np.ndarray) -> float:
     """Visible pixels over the pixels the fitted shape would cover unoccluded and uncropped."""
     k = frame.intrinsic_cv
     z = centre_cam[2]
-    r_out = max(equatorial_m, polar_m)
+    r_out = float(np.max(semi_axes_m))
     if z <= r_out:
         return 0.0
     half = k[0, 0] * r_out / np.sqrt(z**2 - r_out**2) + 2.0
@@ -139,12 +139,8 @@ def _visible_fraction(area_px: int, frame: Frame, centre_cam: np.ndarray, equato
     vs = np.arange(np.floor(v0 - half), np.ceil(v0 + half) + 1)
     uu, vv = np.meshgrid(us, vs)
     d = np.stack([(uu - k[0, 2]) / k[0, 0], (vv - k[1, 2]) / k[1, 1], np.ones_like(uu)], axis=-1).reshape(-1, 3)
-    # Ray-ellipsoid test: x = t d hits (x - c)^T M (x - c) = 1 when the discriminant is >= 0.
-    if axis_cam is None:
-        m = np.eye(3) / equatorial_m**2
-    else:
-        u = np.asarray(axis_cam, dtype=float)
-        m = (np.eye(3) - np.outer(u, u)) / equatorial_m**2 + np.outer(u, u) / polar_m**2
+    # Ray-ellipsoid test: x = t d meets (x - c)^T M (x - c) = 1 when the discriminant is >= 0.
+    m = rotation @ np.diag(1.0 / np.asarray(semi_axes_m, dtype=float) ** 2) @ rotation.T
     dm = d @ m
     b = dm @ centre_cam
     a = (dm * d).sum(axis=1)
