@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.camera import back_project, transform
+from perception.colour import chromaticity
 from perception.types import ApproachClearance, Detection, Frame
 
 
@@ -29,7 +30,11 @@ class FreeSpaceSettings:
     tilt_deg: float = 45.0
     """Tilt of the four off-axis approach directions from the straight-in one."""
     ignore_leaves: bool = False
-    """Treat green (leaf-coloured) points as pushable rather than as obstacles."""
+    """Treat leaf-coloured points as pushable foliage rather than as obstacles."""
+    leaf_colour_rgb: tuple[float, float, float] = (0.16, 0.42, 0.12)
+    """The foliage colour the robot knows (used when ``ignore_leaves``)."""
+    leaf_tolerance: float = 0.09
+    """Chromaticity distance within which a point counts as foliage."""
 
 
 def approach_directions(centre_world: np.ndarray, camera_position_world: np.ndarray,
@@ -65,13 +70,11 @@ def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m
 
 
 def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m: float,
-               settings: FreeSpaceSettings | None = None,
-               pushable_mask: np.ndarray | None = None) -> tuple[ApproachClearance, ...]:
+               settings: FreeSpaceSettings | None = None) -> tuple[ApproachClearance, ...]:
     """Clearance of every approach direction for the fruit ``own`` (its own pixels never block)."""
     settings = settings or FreeSpaceSettings()
     centre_world = np.asarray(centre_world, dtype=float)
-    points = _points_near(frame, own, centre_world, settings.approach_length_m + settings.hand_radius_m,
-                          pushable_mask if settings.ignore_leaves else None)
+    points = _points_near(frame, own, centre_world, settings)
     cam_pos = frame.world_from_camera[:3, 3]
     out = []
     required = settings.approach_length_m - radius_m
@@ -82,9 +85,9 @@ def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m:
     return tuple(out)
 
 
-def _points_near(frame: Frame, own: Detection, centre_world: np.ndarray, reach_m: float,
-                 pushable_mask: np.ndarray | None) -> np.ndarray:
-    """World points of the pixels within ``reach_m`` of the centre, minus the fruit's own pixels."""
+def _points_near(frame: Frame, own: Detection, centre_world: np.ndarray, settings: FreeSpaceSettings) -> np.ndarray:
+    """World points of the pixels that can reach the hand's cylinders, minus the fruit's own (and foliage)."""
+    reach_m = settings.approach_length_m + settings.hand_radius_m
     k = frame.intrinsic_cv
     camera_from_world = np.linalg.inv(frame.world_from_camera)
     c_cam = transform(camera_from_world, centre_world[None])[0]
@@ -105,8 +108,10 @@ def _points_near(frame: Frame, own: Detection, centre_world: np.ndarray, reach_m
     ox0, oy0, ox1, oy1 = max(bx, x0), max(by, y0), min(bx + bw, x1), min(by + bh, y1)
     if ox0 < ox1 and oy0 < oy1:
         window[oy0 - y0:oy1 - y0, ox0 - x0:ox1 - x0] &= ~own.mask[oy0 - by:oy1 - by, ox0 - bx:ox1 - bx]
-    if pushable_mask is not None:
-        window &= ~pushable_mask[y0:y1, x0:x1]
+    if settings.ignore_leaves:
+        chroma, _ = chromaticity(frame.rgb[y0:y1, x0:x1])
+        leaf, _ = chromaticity(np.asarray(settings.leaf_colour_rgb, dtype=np.float32))
+        window &= np.linalg.norm(chroma - leaf, axis=-1) > settings.leaf_tolerance
     rows, cols = np.nonzero(window)
     pts = back_project(frame.depth_m, k, rows + y0, cols + x0)
     pts = transform(frame.world_from_camera, pts)

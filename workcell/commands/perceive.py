@@ -1,0 +1,255 @@
+"""``workcell perceive SCENARIO --seed S --json PATH --image PATH``: the platform camera's estimates
+beside the scene's truth, and an annotated picture.
+
+Estimation sees only the rendered RGB-D frame and the species priors. The truth (the segmentation
+mask, the fruit bodies, pybullet ray tests) is read here afterwards, for scoring only; the helpers
+that do so are public because the perception benchmark scores the same way.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pybullet as p
+
+from perception.camera import CameraModel, look_at
+from perception.capture import Renderer, capture_with_truth, select_renderer
+from perception.free_space import FreeSpaceSettings, approach_directions
+from perception.measure import MeasureSettings
+from perception.pipeline import Percept, PerceptionSettings, perceive_frame
+from perception.types import Frame, SpeciesPrior
+from workcell.errors import WorkcellError
+from workcell.output import write_image, write_json
+
+log = logging.getLogger(__name__)
+
+
+def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
+    """What the robot may know per species: colour, mean density, size range, mean aspect ratio."""
+    out = []
+    for s in scenario.species:
+        density, _ = s.density_kg_m3.expected_mean_std()
+        aspect, _ = s.aspect_ratio.expected_mean_std()
+        out.append(SpeciesPrior(s.name, tuple(float(c) for c in s.colour_rgb), float(density),
+                                float(s.diameter_m.min), float(s.diameter_m.max), float(aspect)))
+    return tuple(out)
+
+
+def perception_settings(scenario) -> PerceptionSettings:
+    """Free-space settings from the scenario: foliage that does not collide is pushable, not an obstacle."""
+    leaves = scenario.orchard.leaves
+    fs = FreeSpaceSettings(ignore_leaves=not leaves.collide, leaf_colour_rgb=tuple(leaves.colour_rgb))
+    return PerceptionSettings(measure=MeasureSettings(free_space=fs))
+
+
+def platform_pose(scenario) -> np.ndarray:
+    cam = scenario.camera.platform
+    return look_at(cam.position_m, cam.look_at_m, np.asarray(cam.up_m, dtype=float))
+
+
+# --- scoring against the truth (never fed back into estimation) ------------------------------------
+
+
+@dataclass(frozen=True)
+class TruthView:
+    """Per fruit: how much of it the camera shows (from the segmentation mask) and where it is."""
+
+    fruit_id: str
+    body_id: int
+    visible_fraction: float
+    distance_m: float
+
+
+def truth_views(frame: Frame, seg: np.ndarray, fruits) -> dict[int, TruthView]:
+    """Visible fraction per fruit body: its mask pixels over the pixels its true sphere would cover."""
+    body_of_pixel = np.where(seg >= 0, seg & ((1 << 24) - 1), -1)
+    counts = np.bincount(body_of_pixel[body_of_pixel >= 0].ravel())
+    k = frame.intrinsic_cv
+    camera_from_world = np.linalg.inv(frame.world_from_camera)
+    out = {}
+    for f in fruits:
+        c = camera_from_world[:3, :3] @ np.asarray(f.position_m()) + camera_from_world[:3, 3]
+        r = float(np.mean(f.true_dims_m)) / 2.0 if hasattr(f, "true_dims_m") else f.true_diameter_m / 2.0
+        seen = int(counts[f.body_id]) if f.body_id < len(counts) else 0
+        if c[2] <= r:
+            out[f.body_id] = TruthView(f.id, f.body_id, 0.0, float(np.linalg.norm(c)))
+            continue
+        # The projected disc of a sphere: a cone of half-angle asin(r / |c|) around the centre's ray.
+        us, vs = np.meshgrid(np.arange(-400, frame.width_px + 400), np.arange(-400, frame.height_px + 400))
+        half = k[0, 0] * r / np.sqrt(c[2] ** 2 - r**2) + 2
+        u0, v0 = k[0, 0] * c[0] / c[2] + k[0, 2], k[1, 1] * c[1] / c[2] + k[1, 2]
+        win = (np.abs(us - u0) <= half) & (np.abs(vs - v0) <= half)
+        d = np.stack([(us[win] - k[0, 2]) / k[0, 0], (vs[win] - k[1, 2]) / k[1, 1], np.ones(win.sum())], axis=-1)
+        cos = (d @ c) / (np.linalg.norm(d, axis=1) * np.linalg.norm(c))
+        covered = int((cos >= np.sqrt(1 - (r / np.linalg.norm(c)) ** 2)).sum())
+        out[f.body_id] = TruthView(f.id, f.body_id, min(1.0, seen / max(covered, 1)), float(np.linalg.norm(c)))
+    return out
+
+
+def match_body(percept: Percept, seg: np.ndarray, fruit_body_ids: set[int]) -> int | None:
+    """The fruit body most of the detection's pixels show (scoring only), or None for a false positive."""
+    rows, cols = percept.detection.pixels()
+    ids = seg[rows, cols]
+    ids = np.where(ids >= 0, ids & ((1 << 24) - 1), -1)
+    ids = ids[np.isin(ids, list(fruit_body_ids))]
+    if len(ids) < 0.5 * len(rows):
+        return None
+    values, counts = np.unique(ids, return_counts=True)
+    return int(values[np.argmax(counts)])
+
+
+def true_free_space(client: int, centre_m: np.ndarray, radius_m: float, camera_position_m: np.ndarray,
+                    own_body: int, settings: FreeSpaceSettings, rays_per_ring: int = 12) -> dict[str, bool]:
+    """Geometric truth for each approach direction: rays through the hand's cylinder against the scene.
+
+    Rays run parallel to the approach direction from the fruit's equatorial plane out to the approach
+    length, on the axis and on rings at 1/3, 2/3 and 3/3 of the hand radius; any hit on another body's
+    collision shape blocks the direction. Non-colliding foliage is not hit (it is pushable).
+    """
+    out = {}
+    for name, d in approach_directions(centre_m, camera_position_m, settings.tilt_deg):
+        helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+        e1 = np.cross(d, helper)
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(d, e1)
+        starts = [centre_m]
+        for ring in (1 / 3, 2 / 3, 1.0):
+            for a in np.linspace(0, 2 * np.pi, rays_per_ring, endpoint=False):
+                starts.append(centre_m + ring * settings.hand_radius_m * (np.cos(a) * e1 + np.sin(a) * e2))
+        starts = np.asarray(starts)
+        ends = starts + settings.approach_length_m * d
+        hits = p.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=client)
+        out[name] = not any(h[0] >= 0 and h[0] != own_body for h in hits)
+    return out
+
+
+# --- the annotated picture -------------------------------------------------------------------------
+
+
+def annotate(frame: Frame, percepts: list[Percept], labels: list[str]) -> np.ndarray:
+    img = frame.rgb.copy()
+    for q, label in zip(percepts, labels, strict=True):
+        x, y, w, h = q.detection.bbox_px
+        mask = np.zeros(img.shape[:2], np.uint8)
+        mask[y:y + h, x:x + w] = q.detection.mask.astype(np.uint8)
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_SIMPLE)
+        colour = (255, 255, 0) if q.measurement.free_space else (255, 0, 255)
+        cv2.drawContours(img, contours, -1, colour, 1)
+        cv2.putText(img, label, (x, max(10, y - 3)), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (255, 255, 255), 1,
+                    cv2.LINE_AA)
+    return img
+
+
+# --- the command -----------------------------------------------------------------------------------
+
+
+def run(args) -> int:
+    from workcell.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    try:
+        from workcell.scene import build
+    except ImportError as exc:
+        raise WorkcellError(f"the scene builder is not available: {exc}") from None
+    from workcell.sim import connect
+
+    client = connect()
+    try:
+        renderer = select_renderer(client)  # before any body exists: the EGL plugin needs that
+        rng = np.random.default_rng(args.seed)
+        scene = build(client, scenario, rng)
+        document, image = perceive_scene(client, scene, scenario, renderer)
+    finally:
+        if p.isConnected(physicsClientId=client):
+            p.disconnect(physicsClientId=client)
+    document = {"scenario": scenario.name, "seed": args.seed, **document}
+    write_json(args.json, document)
+    if args.image:
+        write_image(args.image, image)
+    s = document["summary"]
+    log.info("perceive: %d detections, %d matched, %d missed, %d false positives", s["detections"],
+             s["matched"], len(document["missed"]), len(document["false_positives"]))
+    return 0
+
+
+def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[dict, np.ndarray]:
+    """Capture from the platform camera, estimate, and score against the scene. Returns (JSON, picture)."""
+    import time
+
+    camera = CameraModel.from_config(scenario.camera.platform, "camera.platform")
+    pose = platform_pose(scenario)
+    settings = perception_settings(scenario)
+    priors = species_priors(scenario)
+    frame, seg = capture_with_truth(client, camera, pose, renderer)
+    t0 = time.perf_counter()
+    percepts = perceive_frame(frame, priors, settings)
+    estimation_s = time.perf_counter() - t0
+
+    chooser = None
+    try:
+        from strategy.chooser import GraspChooser, ObjectAttributes
+
+        chooser = GraspChooser.load()
+    except Exception as exc:  # the strategy model is optional for perception's report
+        log.info("no grasp chooser for discrete classes: %s", exc)
+
+    fruits = {f.body_id: f for f in scene.fruits}
+    views = truth_views(frame, seg, scene.fruits)
+    matched: set[int] = set()
+    detections, false_positives, labels = [], [], []
+    for q in percepts:
+        m = q.measurement
+        body = match_body(q, seg, set(fruits))
+        fruit = fruits.get(body) if body is not None else None
+        attributes = {"a1": list(m.dims_m), "a2": m.weight_kg, "a3": m.volume_m3, "a4": m.rotative,
+                      "a5": m.free_space}
+        classes = None
+        if chooser is not None:
+            classes = chooser.discretize(ObjectAttributes(dims_m=m.dims_m, weight_kg=m.weight_kg,
+                                                          volume_m3=m.volume_m3, rotative=m.rotative,
+                                                          free_space=m.free_space))
+        entry = {
+            "fruit_id": fruit.id if fruit else None,
+            "species": m.species,
+            "estimated_diameter_m": m.diameter_m,
+            "true_diameter_m": fruit.true_diameter_m if fruit else None,
+            "estimated_position_m": list(m.centre_world_m),
+            "true_position_m": list(fruit.position_m()) if fruit else None,
+            "attributes": attributes,
+            "classes": classes,
+            "visible_fraction": m.visible_fraction,
+            "true_visible_fraction": views[body].visible_fraction if fruit else None,
+            "grade_estimated": scenario.grade_of(m.diameter_m),
+            "grade_true": scenario.grade_of(fruit.true_diameter_m) if fruit else None,
+            "free_directions": [{"name": c.name, "direction": list(c.direction_world),
+                                 "clearance_m": c.clearance_m, "free": c.free} for c in m.free_directions],
+            "confidence": m.confidence,
+            "flags": list(m.flags),
+        }
+        if fruit is not None and body not in matched:
+            matched.add(body)
+            truth = true_free_space(client, np.asarray(fruit.position_m()), fruit.true_diameter_m / 2,
+                                    pose[:3, 3], body, settings.measure.free_space)
+            entry["true_free_space"] = any(truth.values())
+            labels.append(f"{fruit.id} {1000 * m.diameter_m:.1f}mm")
+        else:
+            false_positives.append({"estimated_position_m": list(m.centre_world_m),
+                                    "estimated_diameter_m": m.diameter_m})
+            labels.append(f"? {1000 * m.diameter_m:.1f}mm")
+        detections.append(entry)
+    missed = [{"fruit_id": v.fruit_id, "visible_fraction": v.visible_fraction, "distance_m": v.distance_m}
+              for b, v in views.items() if b not in matched and v.visible_fraction > 0.0]
+    document = {
+        "renderer": frame.renderer,
+        "camera": {"width_px": camera.width_px, "height_px": camera.height_px, "fov_deg": camera.fov_deg,
+                   "world_from_camera": pose.tolist()},
+        "detections": detections,
+        "missed": missed,
+        "false_positives": false_positives,
+        "summary": {"detections": len(detections), "matched": len(matched), "fruits": len(scene.fruits),
+                    "estimation_time_s": estimation_s},
+    }
+    return document, annotate(frame, percepts, labels)
