@@ -162,3 +162,62 @@ def load_table(path: str | os.PathLike) -> DecisionTable:
 def shipped_table_path(name: str) -> Path:
     """The paper's tables shipped with the package: ``table1_decision_scheme`` or ``table2_reduced_scheme``."""
     return Path(__file__).resolve().parent / "data" / f"{name}.csv"
+
+
+@dataclass(frozen=True)
+class RowComparison:
+    """One row of a reference table (the paper's Table 2) against the rows we derived for its samples."""
+
+    reference_samples: tuple[str, ...]
+    reference_values: dict[str, int]
+    reference_decision: int
+    ours: tuple[tuple[tuple[str, ...], dict[str, int], int], ...]
+    """Our rows sharing a sample with the reference row: (samples, values, decision)."""
+    same: bool
+    explanation: str
+
+    def as_dict(self) -> dict:
+        return {"reference_samples": list(self.reference_samples), "reference_values": self.reference_values,
+                "reference_decision": self.reference_decision, "same": self.same,
+                "ours": [{"samples": list(s), "values": v, "decision": d} for s, v, d in self.ours],
+                "explanation": self.explanation}
+
+
+def compare_rows(ours: DecisionTable, reference: DecisionTable) -> tuple[RowComparison, ...]:
+    """Row-by-row comparison of two reduced tables that label rows by (merged) sample numbers."""
+    out = []
+    our_groups = [tuple(s.split(";")) for s in ours.samples]
+    for r, label in enumerate(reference.samples):
+        ref_samples = tuple(label.split(";"))
+        ref_values = {a: int(v) for a, v in zip(reference.attributes, reference.values[r].tolist(), strict=True)}
+        ref_dec = int(reference.decisions[r])
+        mine = []
+        for i, group in enumerate(our_groups):
+            if set(group) & set(ref_samples):
+                values = {a: int(ours.column(a)[i]) for a in reference.attributes if a in ours.attributes}
+                mine.append((group, values, int(ours.decisions[i])))
+        same = (len(mine) == 1 and set(mine[0][0]) == set(ref_samples) and mine[0][1] == ref_values
+                and mine[0][2] == ref_dec)
+        if same:
+            explanation = "same"
+        elif not mine:
+            explanation = "no derived row has these samples"
+        else:
+            parts = []
+            for group, values, dec in mine:
+                diff = [f"{a}={values[a]} (paper {ref_values[a]})" for a in ref_values if values.get(a) != ref_values[a]]
+                what = ", ".join(diff) if diff else "same values"
+                if dec != ref_dec:
+                    what += f", decision {dec} (paper {ref_dec})"
+                parts.append(f"samples {';'.join(group)}: {what}")
+            extra = sorted(set().union(*(set(g) for g, _, _ in mine)) - set(ref_samples), key=str)
+            missing = sorted(set(ref_samples) - set().union(*(set(g) for g, _, _ in mine)), key=str)
+            note = f"the paper merges samples {', '.join(ref_samples)} into one row, but their values differ: " \
+                if len(mine) > 1 else ""
+            explanation = note + "; ".join(parts)
+            if extra:
+                explanation += f"; our row also holds samples {', '.join(extra)}"
+            if missing:
+                explanation += f"; samples {', '.join(missing)} are not in our rows"
+        out.append(RowComparison(ref_samples, ref_values, ref_dec, tuple(mine), same, explanation))
+    return tuple(out)
