@@ -1,12 +1,379 @@
-"""The underactuated three-finger hand (placeholder while the actuation model is written)."""
+"""The underactuated three-finger hand: six grasp configurations, one tendon actuator per finger.
+
+How the underactuation works (see docs/robot.md). Each finger's three joints are driven by one tendon
+whose tension ``T`` is the finger's only actuator input. The tendon passes each joint on a pulley of
+moment arm ``r_j`` and each joint has a preloaded return spring, so the joint torques are
+
+    tau_j = r_j * T - preload_j - k_j * (q_j - q_open_j)
+
+The motor winds the tendon at a set speed under a speed loop whose output, the tension, is capped by
+``close(force_n)`` (a DC motor with a current limit). While the finger moves freely the loop needs
+only the little tension that bends the proximal joint against its spring, which is below the middle
+and distal preloads, so a free finger closes proximal first; when the proximal phalanx is stopped by
+the object the tendon stalls, the tension rises, and the middle and distal joints close until they
+touch too (self-adaptive enveloping). With everything stopped the tension reaches the cap: the grip. In a pinch configuration the tendon is
+routed past the middle and distal pulleys (r = 0, like Robotiq's pinch mode), so the springs hold those
+joints on their straight limits and the fingertips meet the object as rigid levers.
+
+Nothing here is kinematic: every joint torque is applied through pybullet's joint motors, the motor of
+each joint being a velocity motor whose force cap is ``|tau_j|`` and whose target speed is the finger's
+speed limit in the direction of ``tau_j``. Solved inside the constraint solver, this is a torque source
+that cannot make the 20-g phalanges unstable at 240 Hz (an explicit torque would need a tiny step).
+"""
 
 from __future__ import annotations
 
+import logging
+import math
 from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import pybullet as p
+
+from urdf.generate import POSITION_1_SPREAD_RAD
+from workcell.sim import Simulation
+
+log = logging.getLogger(__name__)
+
+FINGERS = (1, 2, 3)
+PHALANGES = ("proximal", "middle", "distal")
+PINCH, ENVELOP, PULL = "pinch", "envelop", "pull"
+
+
+@dataclass(frozen=True)
+class ConfigurationSpec:
+    """One of the paper's six grasp configurations."""
+
+    number: int
+    name: str
+    finger_position: int
+    """Track position 1-4 of fingers 1 and 2 (see ``FINGER_POSITIONS_DEG``)."""
+    mode: str
+    """``pinch``: tips meet, middle and distal held straight; ``envelop``/``pull``: every phalanx closes."""
+    active_fingers: tuple[int, ...]
+    """The fingers whose actuator closes; the others stay open."""
+
+
+CONFIGURATIONS: dict[int, ConfigurationSpec] = {
+    1: ConfigurationSpec(1, "three-finger parallel pinch", 1, PINCH, FINGERS),
+    2: ConfigurationSpec(2, "three-finger parallel envelop", 1, ENVELOP, FINGERS),
+    3: ConfigurationSpec(3, "three-finger centripetal pinch", 2, PINCH, FINGERS),
+    4: ConfigurationSpec(4, "three-finger centripetal envelop", 2, ENVELOP, FINGERS),
+    5: ConfigurationSpec(5, "two-finger pinch, one finger free", 3, PINCH, (1, 3)),
+    6: ConfigurationSpec(6, "three-finger parallel pull, all on one side", 4, PULL, FINGERS),
+}
+
+# Angle of fingers 1 and 2 on the track, about the palm normal from the palm x axis; the thumb (finger 3)
+# is fixed at 180 deg. 1: side by side opposite the thumb; 2: 120 deg apart; 3: finger 1 opposite the
+# thumb, finger 2 out of the way; 4: both beside the thumb, all three on one side.
+FINGER_POSITIONS_DEG: dict[int, tuple[float, float]] = {
+    1: (22.0, -22.0),
+    2: (60.0, -60.0),
+    3: (0.0, -90.0),
+    4: (155.0, -155.0),
+}
+
+
+@dataclass(frozen=True)
+class TendonModel:
+    """Parameters of one finger's tendon drive (the same for all three fingers)."""
+
+    moment_arm_m: tuple[float, float, float] = (0.010, 0.008, 0.006)
+    """Pulley radius at the proximal, middle and distal joint."""
+    preload_nm: tuple[float, float, float] = (0.0, 0.05, 0.10)
+    """Return-spring preload: the middle and distal joints wait until the tension overcomes it."""
+    spring_nm_per_rad: tuple[float, float, float] = (0.02, 0.02, 0.02)
+    """Return-spring stiffness (weak against the grip torques, so it costs little grip force)."""
+    winding_speed_m_s: float = 0.025
+    """The motor's speed loop: the tendon is wound at this speed while the tension is below the cap."""
+    tension_gain_n_per_m: float = 30000.0
+    """Speed-loop integral gain: tension rises by this much per metre of tendon lag (stalled: ~750 N/s)."""
+    joint_speed_limit_rad_s: float = 6.0
+    """No joint closes faster than this."""
+    reference_lever_m: float = 0.11
+    """Grip force ``F`` means tension ``F * lever / r_1``: the tip force of a straight finger."""
+
+
+class PhalanxContact(NamedTuple):
+    finger: int
+    phalanx: str
+    normal_force_n: float
+
+
+class GraspState(NamedTuple):
+    """What ``close`` reports: whether the fingers came to rest, and where."""
+
+    configuration: int
+    settled: bool
+    closing_time_s: float
+    tension_n: float
+    finger_q_rad: dict[int, tuple[float, float, float]]
+
+
+MAX_GRIP_FORCE_LIMIT_N = 60.0  # the tendons and joints are rated for this (Robotiq 3F: 15-60 N)
+DEFAULT_GRIP_FORCE_N = 15.0
+
+# Contact parameters of the rubber pads and the palm (documented in docs/robot.md).
+PAD_LATERAL_FRICTION = 1.0
+PAD_SPINNING_FRICTION = 0.002
+PAD_ROLLING_FRICTION = 0.0001
+PALM_LATERAL_FRICTION = 0.8
+STOP_APPROACH_GAIN_1_S = 60.0  # speed target = gain * distance to the stop, capped by the speed limit
+STOP_BAND_RAD = math.radians(0.5)
+
+
+class _FingerDrive:
+    """The state of one finger's actuator between physics steps."""
+
+    __slots__ = ("arms", "tension_n", "tension_cap_n", "closing")
+
+    def __init__(self) -> None:
+        self.arms = (0.0, 0.0, 0.0)
+        self.tension_n = 0.0
+        self.tension_cap_n = 0.0
+        self.closing = False
 
 
 class Hand:
-    def __init__(self, client: int, body_id: int, joint_index_by_name: Mapping[str, int], sim=None) -> None:
+    """Preshape, close and open the three-finger hand of one robot body."""
+
+    def __init__(
+        self,
+        client: int,
+        body_id: int,
+        joint_index_by_name: Mapping[str, int],
+        sim: Simulation | None = None,
+        tendon: TendonModel | None = None,
+    ) -> None:
         self.client = client
         self.body_id = body_id
-        self.joint_index_by_name = dict(joint_index_by_name)
+        self.tendon = tendon if tendon is not None else TendonModel()
+        self._spread = {f: joint_index_by_name[f"finger_{f}_spread_joint"] for f in (1, 2)}
+        self._joints = {f: tuple(joint_index_by_name[f"finger_{f}_joint_{k}"] for k in (1, 2, 3)) for f in FINGERS}
+        self.finger_joint_indices: tuple[int, ...] = tuple(j for f in FINGERS for j in self._joints[f])
+        infos = {j: p.getJointInfo(body_id, j, physicsClientId=client) for j in
+                 (*self.finger_joint_indices, *self._spread.values())}
+        self.lower_rad = {j: infos[j][8] for j in infos}
+        self.upper_rad = {j: infos[j][9] for j in infos}
+        self._stop_torque_nm = {j: infos[j][10] for j in infos}  # the joint's rated torque (URDF effort)
+        # the spread joints' zero is finger position 1 (+-22 deg), as the generator wrote it
+        self._spread_zero_rad = {1: POSITION_1_SPREAD_RAD, 2: -POSITION_1_SPREAD_RAD}
+        self.palm_link = joint_index_by_name["palm_joint"]  # a link's index is its parent joint's
+        self._phalanx_of_link = {j: (f, PHALANGES[k]) for f in FINGERS for k, j in enumerate(self._joints[f])}
+        self._drives = {f: _FingerDrive() for f in FINGERS}
+        self._max_grip_force_n = DEFAULT_GRIP_FORCE_N * 2
+        self.configuration: int | None = None
+        self._sim: Simulation | None = None
+        self._set_contact_parameters()
+        for j in self.finger_joint_indices:  # switch pybullet's default joint motors off
+            p.setJointMotorControl2(body_id, j, p.VELOCITY_CONTROL, force=0.0, physicsClientId=client)
+        self._command_open()
+        if sim is not None:
+            self._attach(sim)
+
+    # --- set-up -------------------------------------------------------------------------------------------
+
+    def _set_contact_parameters(self) -> None:
+        for j in self.finger_joint_indices:
+            p.changeDynamics(self.body_id, j, lateralFriction=PAD_LATERAL_FRICTION,
+                             spinningFriction=PAD_SPINNING_FRICTION, rollingFriction=PAD_ROLLING_FRICTION,
+                             physicsClientId=self.client)
+        p.changeDynamics(self.body_id, self.palm_link, lateralFriction=PALM_LATERAL_FRICTION,
+                         physicsClientId=self.client)
+
+    def _attach(self, sim: Simulation) -> None:
+        if sim.client != self.client:
+            raise ValueError("the simulation runs on another pybullet client than the hand")
+        if self._sim is sim:
+            return
+        if self._sim is not None:
+            self._sim.remove_hook(self._actuate)
+        self._sim = sim
+        sim.add_hook(self._actuate)
+
+    # --- grip force ---------------------------------------------------------------------------------------
+
+    @property
+    def max_grip_force_n(self) -> float:
+        """The largest grip force ``close`` accepts (settable within (0, 60] N)."""
+        return self._max_grip_force_n
+
+    @max_grip_force_n.setter
+    def max_grip_force_n(self, value: float) -> None:
+        value = float(value)
+        if not (math.isfinite(value) and 0.0 < value <= MAX_GRIP_FORCE_LIMIT_N):
+            raise ValueError(f"max_grip_force_n must be in (0, {MAX_GRIP_FORCE_LIMIT_N}] N, got {value}")
+        self._max_grip_force_n = value
+
+    # --- commands -----------------------------------------------------------------------------------------
+
+    def spread_targets_rad(self, configuration: int) -> dict[int, float]:
+        """Spread-joint targets for a configuration's finger position."""
+        spec = _spec(configuration)
+        angles = FINGER_POSITIONS_DEG[spec.finger_position]
+        return {f: math.radians(angles[f - 1]) - self._spread_zero_rad[f] for f in (1, 2)}
+
+    def preshape(self, configuration: int, sim: Simulation, timeout_s: float = 2.0) -> bool:
+        """Open the fingers and move fingers 1 and 2 along the track; True once both are in place."""
+        spec = _spec(configuration)
+        self._attach(sim)
+        self.configuration = spec.number
+        for drive in self._drives.values():
+            drive.closing = False
+            drive.tension_n = 0.0
+        self._command_open()
+        targets = self.spread_targets_rad(configuration)
+        for f, target in targets.items():
+            p.setJointMotorControl2(self.body_id, self._spread[f], p.POSITION_CONTROL, targetPosition=target,
+                                    force=3.0, maxVelocity=2.0, physicsClientId=self.client)
+
+        def in_place() -> bool:
+            return all(abs(self._q(self._spread[f]) - t) < math.radians(0.5) for f, t in targets.items()) and \
+                self._fingers_open()
+
+        return sim.run_for(timeout_s, until=in_place)
+
+    def close(self, force_n: float, sim: Simulation, timeout_s: float = 1.0) -> GraspState:
+        """Wind the active fingers' tendons up to grip ``force_n`` and wait until the fingers rest."""
+        force_n = float(force_n)
+        if not (math.isfinite(force_n) and 0.0 < force_n <= self._max_grip_force_n):
+            raise ValueError(f"grip force must be in (0, {self._max_grip_force_n}] N, got {force_n}")
+        if self.configuration is None:
+            raise RuntimeError("preshape a configuration before closing the hand")
+        self._attach(sim)
+        spec = CONFIGURATIONS[self.configuration]
+        arms = self.tendon.moment_arm_m if spec.mode != PINCH else (self.tendon.moment_arm_m[0], 0.0, 0.0)
+        tension_cap = force_n * self.tendon.reference_lever_m / self.tendon.moment_arm_m[0]
+        for f, drive in self._drives.items():
+            drive.closing = f in spec.active_fingers
+            drive.arms = arms
+            drive.tension_cap_n = tension_cap if drive.closing else 0.0
+        start = sim.sim_time_s
+
+        def settled() -> bool:
+            if any(d.closing and d.tension_n < 0.99 * d.tension_cap_n for d in self._drives.values()):
+                return False
+            states = p.getJointStates(self.body_id, self.finger_joint_indices, physicsClientId=self.client)
+            return max(abs(s[1]) for s in states) < 0.02
+
+        done = sim.run_for(timeout_s, until=settled)
+        return GraspState(
+            configuration=spec.number,
+            settled=done,
+            closing_time_s=sim.sim_time_s - start,
+            tension_n=max(d.tension_n for d in self._drives.values()),
+            finger_q_rad=self.finger_q(),
+        )
+
+    def open(self, sim: Simulation, timeout_s: float = 1.0) -> bool:
+        """Release the tendons and drive the fingers back to their open pose."""
+        self._attach(sim)
+        for drive in self._drives.values():
+            drive.closing = False
+            drive.tension_n = 0.0
+        self._command_open()
+        return sim.run_for(timeout_s, until=self._fingers_open)
+
+    # --- state --------------------------------------------------------------------------------------------
+
+    def finger_q(self) -> dict[int, tuple[float, float, float]]:
+        states = p.getJointStates(self.body_id, self.finger_joint_indices, physicsClientId=self.client)
+        q = [s[0] for s in states]
+        return {f: tuple(q[3 * i: 3 * i + 3]) for i, f in enumerate(FINGERS)}
+
+    def contacts(self, object_body_id: int) -> dict[int, dict[str, float]]:
+        """Normal force (N) on ``object_body_id`` per finger and phalanx, penetrating points only."""
+        out = {f: dict.fromkeys(PHALANGES, 0.0) for f in FINGERS}
+        for point in p.getContactPoints(bodyA=self.body_id, bodyB=object_body_id, physicsClientId=self.client):
+            if point[8] >= 0.0:
+                continue  # a near point, not a contact
+            where = self._phalanx_of_link.get(point[3])
+            if where is not None:
+                out[where[0]][where[1]] += point[9]
+        return out
+
+    def palm_contact_n(self, object_body_id: int) -> float:
+        return sum(pt[9] for pt in p.getContactPoints(bodyA=self.body_id, bodyB=object_body_id,
+                                                       linkIndexA=self.palm_link, physicsClientId=self.client)
+                   if pt[8] < 0.0)
+
+    def joint_limit_violation_rad(self) -> float:
+        """How far the worst finger or spread joint is beyond its limit (0 when all are inside)."""
+        worst = 0.0
+        for j in self.lower_rad:
+            q = self._q(j)
+            worst = max(worst, self.lower_rad[j] - q, q - self.upper_rad[j])
+        return worst
+
+    # --- the actuator, every physics step -----------------------------------------------------------------
+
+    def _q(self, joint: int) -> float:
+        return p.getJointState(self.body_id, joint, physicsClientId=self.client)[0]
+
+    def _open_pose(self) -> dict[int, float]:
+        """Proximal splayed out for envelop/pull (room for a 100 mm fruit), straight for pinch."""
+        spec = CONFIGURATIONS.get(self.configuration) if self.configuration else None
+        splay = -0.30 if spec is None or spec.mode != PINCH else 0.0
+        return {j: (splay if k == 0 else 0.0) for f in FINGERS for k, j in enumerate(self._joints[f])}
+
+    def _fingers_open(self) -> bool:
+        return all(abs(self._q(j) - q) < math.radians(2.0) for j, q in self._open_pose().items()
+                   if not self._drives[self._finger_of(j)].closing)
+
+    def _finger_of(self, joint: int) -> int:
+        return self._phalanx_of_link[joint][0]
+
+    def _command_open(self) -> None:
+        pose = self._open_pose()
+        for j, q in pose.items():
+            p.setJointMotorControl2(self.body_id, j, p.POSITION_CONTROL, targetPosition=q, force=1.0,
+                                    maxVelocity=self.tendon.joint_speed_limit_rad_s / 2, physicsClientId=self.client)
+
+    def _actuate(self, sim: Simulation) -> None:
+        """Apply the tendon torques of the closing fingers (a Simulation hook, after every step)."""
+        model = self.tendon
+        dt = sim.time_step_s
+        for f, drive in self._drives.items():
+            if not drive.closing:
+                continue
+            joints = self._joints[f]
+            states = p.getJointStates(self.body_id, joints, physicsClientId=self.client)
+            tendon_speed = sum(arm * state[1] for arm, state in zip(drive.arms, states, strict=True))
+            drive.tension_n += model.tension_gain_n_per_m * (model.winding_speed_m_s - tendon_speed) * dt
+            drive.tension_n = min(drive.tension_cap_n, max(0.0, drive.tension_n))
+            velocities, forces = [], []
+            for k, (j, state) in enumerate(zip(joints, states, strict=True)):
+                q = state[0]
+                tau = (drive.arms[k] * drive.tension_n - model.preload_nm[k]
+                       - model.spring_nm_per_rad[k] * (q - self.lower_rad[j]))
+                # Toward a stop the speed target falls to zero at the stop, and a joint resting on its
+                # stop is held there with the stop's rated torque: pybullet's soft joint limits alone give
+                # way when a 1.6 N m proximal torque acts on a chain of 20 g phalanges.
+                stop = self.upper_rad[j] if tau > 0 else self.lower_rad[j]
+                speed = float(np.clip((stop - q) * STOP_APPROACH_GAIN_1_S, -model.joint_speed_limit_rad_s,
+                                      model.joint_speed_limit_rad_s))
+                on_stop = abs(stop - q) < STOP_BAND_RAD
+                velocities.append(speed)
+                forces.append(max(abs(tau), self._stop_torque_nm[j]) if on_stop else abs(tau))
+            p.setJointMotorControlArray(self.body_id, joints, p.VELOCITY_CONTROL, targetVelocities=velocities,
+                                        forces=forces, physicsClientId=self.client)
+
+
+def _spec(configuration: int) -> ConfigurationSpec:
+    try:
+        return CONFIGURATIONS[int(configuration)]
+    except (KeyError, ValueError, TypeError):
+        raise ValueError(f"configuration must be 1-6, got {configuration!r}") from None
+
+
+def contact_list(contacts: Mapping[int, Mapping[str, float]], threshold_n: float = 0.05) -> list[PhalanxContact]:
+    """The phalanges touching with more than ``threshold_n``, as records."""
+    return [PhalanxContact(f, ph, float(force)) for f, per in contacts.items() for ph, force in per.items()
+            if force > threshold_n]
+
+
+def phalanges_in_contact(contacts: Mapping[int, Mapping[str, float]], threshold_n: float = 0.05) -> np.ndarray:
+    """Count of touching phalanges per finger (fingers 1, 2, 3)."""
+    return np.array([sum(1 for force in contacts[f].values() if force > threshold_n) for f in FINGERS])
