@@ -59,7 +59,10 @@ def approach_directions(centre_world: np.ndarray, camera_position_world: np.ndar
 
 def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m: float,
                     direction: np.ndarray, settings: FreeSpaceSettings) -> float:
-    """Free travel (m) from the fruit surface along ``direction`` before the hand's cylinder meets a point."""
+    """Free travel (m) from the fruit surface along ``direction`` before the hand's cylinder meets a point.
+
+    ``points_world`` must not contain the fruit's own surface (see :func:`free_space`).
+    """
     d = points_world - centre_world
     t = d @ direction
     radial2 = (d**2).sum(axis=1) - t**2
@@ -70,11 +73,18 @@ def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m
 
 
 def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m: float,
-               settings: FreeSpaceSettings | None = None) -> tuple[ApproachClearance, ...]:
-    """Clearance of every approach direction for the fruit ``own`` (its own pixels never block)."""
+               settings: FreeSpaceSettings | None = None,
+               outer_radius_m: float | None = None) -> tuple[ApproachClearance, ...]:
+    """Clearance of every approach direction for the fruit ``own``.
+
+    The fruit's own surface never blocks: neither its detected pixels nor any point within its outer
+    radius (rim pixels that missed the mask, its stem's base).
+    """
     settings = settings or FreeSpaceSettings()
     centre_world = np.asarray(centre_world, dtype=float)
     points = _points_near(frame, own, centre_world, settings)
+    own_ball_m = 1.05 * (outer_radius_m if outer_radius_m is not None else radius_m) + 0.004
+    points = points[((points - centre_world) ** 2).sum(axis=1) > own_ball_m**2]
     cam_pos = frame.world_from_camera[:3, 3]
     out = []
     required = settings.approach_length_m - radius_m

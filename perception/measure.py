@@ -89,7 +89,8 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     if not rotative:
         flags.append("poor_fit")
 
-    clearances = free_space(frame, detection, centre_world, equatorial_m, settings.free_space)
+    clearances = free_space(frame, detection, centre_world, equatorial_m, settings.free_space,
+                            outer_radius_m=float(np.max(axes)))
     weight_kg = volume_m3 * prior.density_kg_m3
     confidence = float(
         np.clip(visible, 0.0, 1.0) ** 0.5

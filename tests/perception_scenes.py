@@ -91,7 +91,8 @@ def add_fruit(client: int, centre_m, diameter_m: float, rgba, species: str = "ap
     r = diameter_m / 2.0
     axes = np.array([r, r, r * aspect])
     vis = ellipsoid_visual(client, axes, rgba)
-    body = p.createMultiBody(0.0, -1, vis, basePosition=list(centre_m), baseOrientation=list(orientation_xyzw),
+    col = p.createCollisionShape(p.GEOM_SPHERE, radius=float(np.mean(axes)), physicsClientId=client)
+    body = p.createMultiBody(0.0, col, vis, basePosition=list(centre_m), baseOrientation=list(orientation_xyzw),
                              physicsClientId=client)
     return PlacedFruit(body, np.asarray(centre_m, dtype=float), axes, species)
 
@@ -110,5 +111,6 @@ def add_branch(client: int, centre_m, length_m: float, radius_m: float = 0.012,
     """A brown cylinder standing in for a branch."""
     vis = p.createVisualShape(p.GEOM_CYLINDER, radius=radius_m, length=length_m, rgbaColor=list(rgba),
                               physicsClientId=client)
-    return p.createMultiBody(0.0, -1, vis, basePosition=list(centre_m), baseOrientation=list(orientation_xyzw),
+    col = p.createCollisionShape(p.GEOM_CYLINDER, radius=radius_m, height=length_m, physicsClientId=client)
+    return p.createMultiBody(0.0, col, vis, basePosition=list(centre_m), baseOrientation=list(orientation_xyzw),
                              physicsClientId=client)
