@@ -1,0 +1,92 @@
+"""``workcell scene SCENARIO --seed S --json PATH --image PATH``: the scene's ground truth and a picture.
+
+The JSON follows DESIGN.md's ``scene`` contract (fruits, trees, bins, seed) with the extra truth users
+need (dimensions, densities, stem thresholds, grades). The overview picture is rendered with pybullet's
+``getCameraImage``: the EGL plugin where it loads, TinyRenderer otherwise (named on stderr).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import os
+import sys
+
+import numpy as np
+
+from workcell.output import write_image, write_json
+from workcell.scenario import load_scenario
+from workcell.scene import build
+from workcell.sim import connect
+
+log = logging.getLogger(__name__)
+
+OVERVIEW_SIZE_PX = (1280, 800)
+OVERVIEW_FOV_DEG = 55.0
+
+
+def overview_eye_target(scenario) -> tuple[np.ndarray, np.ndarray]:
+    """A viewpoint behind and beside the platform, looking over it at the canopy."""
+    ws = scenario.episode.working_section
+    target = 0.5 * (np.array(ws.min_m) + np.array(ws.max_m))
+    base = np.array(scenario.platform.position_m, dtype=float)
+    yaw = scenario.platform.yaw_rad
+    back = np.array([-np.cos(yaw), -np.sin(yaw), 0.0])
+    side = np.array([np.sin(yaw), -np.cos(yaw), 0.0])
+    eye = base + 2.6 * back + 1.9 * side + np.array([0.0, 0.0, 2.7])
+    return eye, target
+
+
+def render_overview(client: int, scenario, renderer) -> np.ndarray:
+    from perception.camera import CameraModel, look_at
+    from perception.capture import capture
+
+    camera = CameraModel(width_px=OVERVIEW_SIZE_PX[0], height_px=OVERVIEW_SIZE_PX[1], fov_deg=OVERVIEW_FOV_DEG,
+                         near_m=0.05, far_m=20.0)
+    eye, target = overview_eye_target(scenario)
+    return capture(client, camera, look_at(eye, target, np.array([0.0, 0.0, 1.0])), renderer).rgb
+
+
+@contextlib.contextmanager
+def _c_stdout_to_stderr():
+    """The EGL plugin prints banners on the C-level stdout; keep stdout for the JSON (``--json -``)."""
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def run(args) -> int:
+    scenario = load_scenario(args.scenario)
+    with _c_stdout_to_stderr():
+        doc, rgb, renderer_name = _build_and_render(scenario, args.seed, bool(args.image))
+    write_json(args.json, doc)
+    if rgb is not None:
+        write_image(args.image, rgb)
+    picture = f", picture by the {renderer_name} renderer -> {args.image}" if rgb is not None else ""
+    sys.stderr.write(f"scene {scenario.name} seed {args.seed}: {len(doc['fruits'])} fruit{picture}\n")
+    return 0
+
+
+def _build_and_render(scenario, seed: int, image: bool):
+    import pybullet as p
+
+    client = connect()
+    try:
+        renderer = None
+        if image:
+            from perception.capture import select_renderer
+
+            renderer = select_renderer(client)  # before any body: the EGL plugin draws only later ones
+        scene = build(client, scenario, np.random.default_rng(seed), seed=seed)
+        doc = scene.to_json()
+        rgb = render_overview(client, scenario, renderer) if renderer is not None else None
+        return doc, rgb, None if renderer is None else renderer.name
+    finally:
+        if p.isConnected(physicsClientId=client):
+            p.disconnect(physicsClientId=client)

@@ -1,0 +1,407 @@
+"""Fruit: drawn traits, pybullet bodies hanging on breakable stems, and the stem monitor.
+
+A fruit is one small articulated body. Its base is the fruit itself (an ellipsoid mesh, convex hull
+for collision, mass and inertia of a solid ellipsoid). Two light "knuckle" links above it, joined by
+revolute joints about x and y at the stem's attachment, let fruit and stem swing like a pendulum.
+The top knuckle is held to the world by a JOINT_FIXED constraint: that constraint IS the abscission
+zone. It carries the fruit's weight and every pull, and, because the knuckles have no joint about the
+stem axis, every twist. :class:`StemMonitor` reads the constraint's reaction each physics step
+(``getConstraintState``: force in N, torque in N m, in the world-aligned attachment frame), low-pass
+filters it over ``FILTER_TIME_S`` and removes the constraint when the tension exceeds the fruit's
+drawn pull threshold or the torque about the stem axis exceeds its twist threshold. Nothing here is
+scripted from the hand: whatever loads the fruit (gravity, fingers, branches) shows in the reaction.
+
+Hanging fruit may go to sleep (Bullet deactivation) once still; any contact or force wakes them. That
+keeps a step with 60 idle fruit cheap (see ``benchmarks/scene_step.py``).
+"""
+
+from __future__ import annotations
+
+import functools
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from workcell.scenario import SpeciesConfig
+from workcell.sim import Simulation
+
+log = logging.getLogger(__name__)
+
+FILTER_TIME_S = 0.02
+"""Time constant of the low-pass filter on the stem reaction: a stem breaks under a load sustained for
+tens of milliseconds, not under a single-step impulse spike of the contact solver."""
+STEM_SWING_LIMIT_RAD = 1.2
+"""Largest swing of the stem from the vertical at its attachment (about x and about y)."""
+STEM_FRICTION_NM = 0.002
+"""Dry friction of the swing joints: damps the sway so that an undisturbed fruit comes to rest."""
+KNUCKLE_MASS_KG = 1.0e-3
+KNUCKLE_INERTIA_KG_M2 = 1.0e-8
+STEM_RADIUS_M = 0.0015
+STEM_COLOUR_RGBA = (0.35, 0.30, 0.12, 1.0)
+
+
+@dataclass(frozen=True)
+class FruitTraits:
+    """Everything drawn for one fruit before it is placed: its truth (used for scoring only)."""
+
+    species: str
+    """Species name."""
+    dims_m: tuple[float, float, float]
+    """Full extents along the fruit's axes: major and minor equatorial diameter, height (stem axis)."""
+    mass_kg: float
+    """Mass."""
+    density_kg_m3: float
+    """Mass over ellipsoid volume."""
+    detach_force_n: float
+    """Tension at the attachment that breaks the stem."""
+    detach_torque_nm: float
+    """Torque about the stem axis that breaks the stem."""
+    detach_method: str
+    """``pull`` or ``clip`` (how the harvest is meant to detach it)."""
+    stem_length_m: float
+    """Stem length from the attachment to the top of the fruit."""
+    colour_rgb: tuple[float, float, float]
+    """This fruit's skin colour (species colour with a little jitter)."""
+
+    @property
+    def diameter_m(self) -> float:
+        """The grading diameter: the largest equatorial diameter."""
+        return self.dims_m[0]
+
+    @property
+    def bounding_radius_m(self) -> float:
+        return 0.5 * max(self.dims_m)
+
+    @property
+    def volume_m3(self) -> float:
+        return ellipsoid_volume_m3(self.dims_m)
+
+
+def ellipsoid_volume_m3(dims_m: tuple[float, float, float]) -> float:
+    return math.pi / 6.0 * dims_m[0] * dims_m[1] * dims_m[2]
+
+
+def draw_traits(species: SpeciesConfig, n: int, rng: np.random.Generator) -> list[FruitTraits]:
+    """Draw ``n`` fruit of one species from its distributions (vectorised, one stream from ``rng``)."""
+    diameter = species.diameter_m.sample(rng, n)
+    aspect = species.aspect_ratio.sample(rng, n)
+    equatorial = species.equatorial_ratio.sample(rng, n)
+    density = species.density_kg_m3.sample(rng, n)
+    force = species.detachment.pull_force_n.sample(rng, n)
+    torque = species.detachment.twist_torque_nm.sample(rng, n)
+    stem = species.stem_length_m.sample(rng, n)
+    jitter = rng.uniform(-species.colour_jitter, species.colour_jitter, size=(n, 3))
+    noise = rng.normal(0.0, 1.0, size=n)
+    dims = np.stack([diameter, diameter * equatorial, diameter * aspect], axis=1)
+    volume = np.pi / 6.0 * dims.prod(axis=1)
+    model = species.mass_model
+    if model.kind == "density":
+        mass = density * volume
+    else:
+        mass = model.intercept_kg + model.slope_kg_per_m * diameter + model.noise_kg * noise
+        mass = np.maximum(mass, 0.2 * density * volume)  # the regression never goes near zero in range
+        density = mass / volume
+    colour = np.clip(np.asarray(species.colour_rgb) + jitter, 0.0, 1.0)
+    return [
+        FruitTraits(
+            species=species.name,
+            dims_m=(float(dims[i, 0]), float(dims[i, 1]), float(dims[i, 2])),
+            mass_kg=float(mass[i]),
+            density_kg_m3=float(density[i]),
+            detach_force_n=float(force[i]),
+            detach_torque_nm=float(torque[i]),
+            detach_method=species.detachment.method,
+            stem_length_m=float(stem[i]),
+            colour_rgb=(float(colour[i, 0]), float(colour[i, 1]), float(colour[i, 2])),
+        )
+        for i in range(n)
+    ]
+
+
+# --- meshes --------------------------------------------------------------------------------------
+
+
+@functools.cache
+def unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (N, 3) on the unit sphere and triangle indices (M, 3) of a subdivided icosahedron."""
+    t = (1.0 + 5.0**0.5) / 2.0
+    verts = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
+             (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
+    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
+             (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
+             (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
+    vertices = [np.array(v, dtype=float) / np.linalg.norm(v) for v in verts]
+    for _ in range(subdivisions):
+        midpoint: dict[tuple[int, int], int] = {}
+
+        def mid(a: int, b: int, midpoint: dict[tuple[int, int], int] = midpoint) -> int:
+            key = (min(a, b), max(a, b))
+            if key not in midpoint:
+                m = vertices[a] + vertices[b]
+                vertices.append(m / np.linalg.norm(m))
+                midpoint[key] = len(vertices) - 1
+            return midpoint[key]
+
+        new_faces = []
+        for a, b, c in faces:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            new_faces += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+        faces = new_faces
+    v = np.array(vertices)
+    f = np.array(faces, dtype=np.int32)
+    v.setflags(write=False)
+    f.setflags(write=False)
+    return v, f
+
+
+def unit_sphere_obj_path(subdivisions: int = 3) -> str:
+    """An OBJ file of the unit icosphere (with smooth normals), written once to a cache folder.
+
+    Visual meshes must come from a file: pybullet's EGL renderer plugin does not draw meshes given as
+    vertex lists. Fruit and leaf ellipsoids are this sphere with ``meshScale`` = their semi-axes.
+    """
+    import tempfile
+    from pathlib import Path
+
+    from workcell.output import atomic_write_bytes
+
+    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"unit_icosphere_{subdivisions}.obj"
+    if not path.is_file():
+        v, f = unit_icosphere(subdivisions)
+        lines = ["# unit icosphere, fruit-workcell"]
+        lines += [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
+        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
+        lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in f]
+        atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
+    return str(path)
+
+
+def ellipsoid_mesh(semi_axes_m: np.ndarray, subdivisions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, outward unit normals and triangle indices of an axis-aligned ellipsoid."""
+    unit, faces = unit_icosphere(subdivisions)
+    semi = np.asarray(semi_axes_m, dtype=float)
+    vertices = unit * semi
+    normals = unit / semi
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    return vertices, normals, faces
+
+
+# --- bodies --------------------------------------------------------------------------------------
+
+
+class Fruit:
+    """One fruit in the scene: its truth, its body and its stem.
+
+    ``body_id``'s base is the fruit (``getBasePositionAndOrientation(body_id)`` is the fruit's centre);
+    its links 0 and 1 are the stem knuckles. ``stem`` is the constraint id of the attachment, or None
+    once detached.
+    """
+
+    def __init__(self, client: int, fruit_id: str, traits: FruitTraits, body_id: int, stem: int,
+                 anchor_m: np.ndarray) -> None:
+        self.client = client
+        self.id = fruit_id
+        self.traits = traits
+        self.body_id = body_id
+        self.stem: int | None = stem
+        self.anchor_m = anchor_m
+        self.detach_cause: str | None = None
+
+    # The truth, under the names the rest of the project uses.
+    species = property(lambda self: self.traits.species)
+    true_diameter_m = property(lambda self: self.traits.diameter_m)
+    true_dims_m = property(lambda self: self.traits.dims_m)
+    mass_kg = property(lambda self: self.traits.mass_kg)
+    density_kg_m3 = property(lambda self: self.traits.density_kg_m3)
+    detach_force_n = property(lambda self: self.traits.detach_force_n)
+    detach_torque_nm = property(lambda self: self.traits.detach_torque_nm)
+    detach_method = property(lambda self: self.traits.detach_method)
+    stem_length_m = property(lambda self: self.traits.stem_length_m)
+
+    @property
+    def attached(self) -> bool:
+        return self.stem is not None
+
+    def position_m(self) -> np.ndarray:
+        """Current centre of the fruit (world)."""
+        return np.array(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[0])
+
+    def orientation_xyzw(self) -> np.ndarray:
+        return np.array(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[1])
+
+    def velocity_m_s(self) -> np.ndarray:
+        return np.array(p.getBaseVelocity(self.body_id, physicsClientId=self.client)[0])
+
+    def wake(self) -> None:
+        """Wake the body from Bullet's deactivation (needed before applying external forces)."""
+        p.changeDynamics(self.body_id, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
+                         physicsClientId=self.client)
+
+    def stem_reaction(self) -> StemReaction | None:
+        """The attachment's current (unfiltered) reaction, or None when detached."""
+        if self.stem is None:
+            return None
+        return StemReaction.from_state(p.getConstraintState(self.stem, physicsClientId=self.client))
+
+    def __repr__(self) -> str:
+        state = "attached" if self.attached else "detached"
+        return f"Fruit({self.id}, {self.species}, d={1000 * self.true_diameter_m:.1f} mm, {state})"
+
+
+def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, yaw_rad: float) -> tuple[int, int]:
+    """Create the fruit's body hanging still below its attachment; return (body id, stem constraint id).
+
+    The fruit's local z is the stem axis (vertical at build), x its major equatorial axis turned by
+    ``yaw_rad``. The attachment sits ``height / 2 + stem_length`` above the centre.
+    """
+    semi = 0.5 * np.asarray(traits.dims_m)
+    col_v, _, _ = ellipsoid_mesh(semi, 2)
+    collision = p.createCollisionShape(p.GEOM_MESH, vertices=col_v.tolist(), physicsClientId=client)
+    visual = p.createVisualShape(
+        p.GEOM_MESH, fileName=unit_sphere_obj_path(), meshScale=semi.tolist(),
+        rgbaColor=(*traits.colour_rgb, 1.0), specularColor=(0.3, 0.3, 0.3), physicsClientId=client)
+    stem_len = traits.stem_length_m
+    stem_visual = p.createVisualShape(
+        p.GEOM_CYLINDER, radius=STEM_RADIUS_M, length=stem_len, visualFramePosition=(0, 0, -0.5 * stem_len),
+        rgbaColor=STEM_COLOUR_RGBA, physicsClientId=client)
+    top_m = semi[2] + stem_len
+    orientation = p.getQuaternionFromEuler((0.0, 0.0, yaw_rad))
+    body = p.createMultiBody(
+        baseMass=traits.mass_kg,
+        baseCollisionShapeIndex=collision,
+        baseVisualShapeIndex=visual,
+        basePosition=tuple(centre_m),
+        baseOrientation=orientation,
+        linkMasses=[KNUCKLE_MASS_KG, KNUCKLE_MASS_KG],
+        linkCollisionShapeIndices=[-1, -1],
+        linkVisualShapeIndices=[stem_visual, -1],
+        linkPositions=[(0.0, 0.0, top_m), (0.0, 0.0, 0.0)],
+        linkOrientations=[(0, 0, 0, 1), (0, 0, 0, 1)],
+        linkInertialFramePositions=[(0, 0, 0), (0, 0, 0)],
+        linkInertialFrameOrientations=[(0, 0, 0, 1), (0, 0, 0, 1)],
+        linkParentIndices=[0, 1],
+        linkJointTypes=[p.JOINT_REVOLUTE, p.JOINT_REVOLUTE],
+        linkJointAxis=[(1, 0, 0), (0, 1, 0)],
+        physicsClientId=client,
+    )
+    a, b, c = semi
+    m = traits.mass_kg
+    inertia = (m / 5 * (b * b + c * c), m / 5 * (a * a + c * c), m / 5 * (a * a + b * b))
+    p.changeDynamics(body, -1, localInertiaDiagonal=inertia, lateralFriction=0.8, rollingFriction=1e-4,
+                     spinningFriction=1e-4, restitution=0.1,
+                     activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=client)
+    for joint in (0, 1):
+        # Links without a collision shape get zero inertia, which would lock the swing joints.
+        p.changeDynamics(body, joint, localInertiaDiagonal=(KNUCKLE_INERTIA_KG_M2,) * 3,
+                         jointLowerLimit=-STEM_SWING_LIMIT_RAD, jointUpperLimit=STEM_SWING_LIMIT_RAD,
+                         physicsClientId=client)
+        p.setJointMotorControl2(body, joint, p.VELOCITY_CONTROL, targetVelocity=0.0, force=STEM_FRICTION_NM,
+                                physicsClientId=client)
+    anchor_m = np.asarray(centre_m, dtype=float) + (0.0, 0.0, top_m)
+    stem = p.createConstraint(
+        body, 1, -1, -1, p.JOINT_FIXED, (0, 0, 0), (0, 0, 0), tuple(anchor_m),
+        parentFrameOrientation=p.getQuaternionFromEuler((0.0, 0.0, -yaw_rad)), physicsClientId=client)
+    # Far above any threshold: the monitor breaks the stem, never the solver's force cap.
+    p.changeConstraint(stem, maxForce=50.0 * max(traits.detach_force_n, 10.0), physicsClientId=client)
+    return body, stem
+
+
+# --- stems ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class StemReaction:
+    """Reaction at a stem's attachment: force (N) and torque (N m) in the world-aligned attachment frame."""
+
+    force_n: tuple[float, float, float]
+    torque_nm: tuple[float, float, float]
+
+    @classmethod
+    def from_state(cls, state: tuple[float, ...]) -> StemReaction:
+        return cls(tuple(state[0:3]), tuple(state[3:6]))  # type: ignore[arg-type]
+
+    @property
+    def tension_n(self) -> float:
+        """Magnitude of the force the stem carries (weight plus any pull)."""
+        return math.sqrt(sum(f * f for f in self.force_n))
+
+    @property
+    def twist_nm(self) -> float:
+        """Magnitude of the torque about the stem axis (vertical at the attachment)."""
+        return abs(self.torque_nm[2])
+
+
+@dataclass(frozen=True)
+class DetachEvent:
+    """A stem that broke or was cut."""
+
+    fruit_id: str
+    """Which fruit."""
+    sim_time_s: float
+    """Simulated time of the break."""
+    cause: str
+    """``pull`` (tension over threshold), ``twist`` (torque over threshold) or ``clip``."""
+    force_n: float
+    """Filtered tension at the break (N)."""
+    torque_nm: float
+    """Filtered torque about the stem axis at the break (N m)."""
+
+
+class StemMonitor:
+    """A :class:`~workcell.sim.Simulation` hook that breaks stems loaded beyond their thresholds."""
+
+    def __init__(self, client: int, fruits: list[Fruit], time_step_s: float) -> None:
+        self.client = client
+        self.fruits = fruits
+        self.events: list[DetachEvent] = []
+        self._alpha = 1.0 - math.exp(-time_step_s / FILTER_TIME_S)
+        # Plain lists, not numpy: this runs every physics step and scalar numpy indexing is slow.
+        self._force = [f.mass_kg * 9.81 for f in fruits]  # start at the static load: no false transient
+        self._torque = [0.0] * len(fruits)
+        self._thresholds = [(f.detach_force_n, f.detach_torque_nm) for f in fruits]
+        self._index = {f.id: i for i, f in enumerate(fruits)}
+
+    def filtered(self, fruit: Fruit) -> tuple[float, float]:
+        """The filtered (tension N, twist N m) of ``fruit``'s stem."""
+        i = self._index[fruit.id]
+        return self._force[i], self._torque[i]
+
+    def __call__(self, sim: Simulation) -> None:
+        alpha = self._alpha
+        forces, torques, thresholds = self._force, self._torque, self._thresholds
+        state_of = p.getConstraintState
+        client = self.client
+        for i, fruit in enumerate(self.fruits):
+            stem = fruit.stem
+            if stem is None:
+                continue
+            s = state_of(stem, physicsClientId=client)
+            tension = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+            force = forces[i] = forces[i] + alpha * (tension - forces[i])
+            torque = torques[i] = torques[i] + alpha * (abs(s[5]) - torques[i])
+            force_limit, torque_limit = thresholds[i]
+            if force > force_limit:
+                self._detach(fruit, sim.sim_time_s, "pull", force, torque)
+            elif torque > torque_limit:
+                self._detach(fruit, sim.sim_time_s, "twist", force, torque)
+
+    def clip(self, fruit: Fruit, sim_time_s: float) -> DetachEvent:
+        """Cut ``fruit``'s stem (the harvest's clipper); its current load is recorded."""
+        if fruit.stem is None:
+            raise ValueError(f"fruit {fruit.id} is already detached")
+        i = self._index[fruit.id]
+        return self._detach(fruit, sim_time_s, "clip", self._force[i], self._torque[i])
+
+    def _detach(self, fruit: Fruit, sim_time_s: float, cause: str, force_n: float, torque_nm: float) -> DetachEvent:
+        p.removeConstraint(fruit.stem, physicsClientId=self.client)
+        fruit.stem = None
+        fruit.detach_cause = cause
+        fruit.wake()
+        event = DetachEvent(fruit.id, sim_time_s, cause, float(force_n), float(torque_nm))
+        self.events.append(event)
+        log.debug("stem of %s broke at %.3f s (%s, %.1f N, %.3f N m)", fruit.id, sim_time_s, cause, force_n,
+                  torque_nm)
+        return event

@@ -1,0 +1,254 @@
+"""Orchard geometry: trunks, branches, fruiting spurs and leaf clusters, and their pybullet bodies.
+
+Geometry is drawn first as plain numbers (segments with radii, leaf ellipsoids) so that placement can
+be checked exactly (fruit against wood, fruit against fruit) before any body exists; then each tree
+becomes one static body of capsules (one collision shape per segment, batched in a compound shape)
+and its leaves one or a few visual-only mesh bodies (or box compounds when leaves collide). Two
+orchard kinds:
+
+* ``fruiting_wall``: a row of tall-spindle apple trees along y; scaffold branches all round each
+  trunk, bounded by the canopy depth (x) and half the tree spacing (y), shorter toward the top.
+* ``round_canopy``: one citrus tree, trunk, scaffold limbs and secondary branches inside a spherical
+  crown; fruit hang near the crown's surface, some inside the foliage shell.
+
+Fruit hang from short spurs (thin branches) grown from the anchor above each fruit to the nearest
+point of the tree's wood, so every stem is attached to something solid.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+from workcell.fruit import unit_sphere_obj_path
+from workcell.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
+
+SPUR_RADIUS_M = 0.005
+MAX_SPUR_LENGTH_M = 0.35
+LEAF_MESH_SUBDIVISIONS = 1
+LEAVES_PER_BODY = 100  # visual shapes per leaf body
+
+
+@dataclass
+class TreeGeometry:
+    """One tree as numbers: wood segments (capsules) and leaf-cluster ellipsoids."""
+
+    name: str
+    base_m: np.ndarray
+    height_m: float
+    seg_a: list[np.ndarray] = field(default_factory=list)
+    seg_b: list[np.ndarray] = field(default_factory=list)
+    seg_r: list[float] = field(default_factory=list)
+    structural: int = 0
+    """Segments [0, structural) are trunk and scaffolds that spurs may grow from."""
+    leaf_centres: list[np.ndarray] = field(default_factory=list)
+    leaf_semi_axes: list[np.ndarray] = field(default_factory=list)
+    leaf_orientations: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+    def add_segment(self, a: np.ndarray, b: np.ndarray, radius_m: float) -> None:
+        self.seg_a.append(np.asarray(a, float))
+        self.seg_b.append(np.asarray(b, float))
+        self.seg_r.append(float(radius_m))
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        if not self.seg_a:
+            return np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0)
+        return np.array(self.seg_a), np.array(self.seg_b), np.array(self.seg_r)
+
+
+def segment_point_distance(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Distances from ``point`` to segments ``a[i]-b[i]`` and the closest points on them (vectorised)."""
+    ab = b - a
+    denom = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-18)
+    t = np.clip(np.einsum("ij,ij->i", point - a, ab) / denom, 0.0, 1.0)
+    closest = a + t[:, None] * ab
+    return np.linalg.norm(point - closest, axis=1), closest
+
+
+def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
+    """Least distance between segments p0-p1 and q0-q1 (clamped closest-point method)."""
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
+    if a < 1e-18 and e < 1e-18:
+        return float(np.linalg.norm(r))
+    if a < 1e-18:
+        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
+    else:
+        c = d1 @ r
+        if e < 1e-18:
+            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
+        else:
+            b = d1 @ d2
+            denom = a * e - b * b
+            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > 1e-18 else 0.0
+            t = (b * s + f) / e
+            if t < 0.0:
+                t, s = 0.0, float(np.clip(-c / a, 0.0, 1.0))
+            elif t > 1.0:
+                t, s = 1.0, float(np.clip((b - c) / a, 0.0, 1.0))
+    return float(np.linalg.norm((p0 + s * d1) - (q0 + t * d2)))
+
+
+def _droop_branch(tree: TreeGeometry, start: np.ndarray, direction: np.ndarray, length_m: float,
+                  radius_m: float, droop_m: float) -> None:
+    """A branch of two capsules, tapering, its tip lower by ``droop_m``."""
+    mid = start + 0.5 * length_m * direction + (0.0, 0.0, -0.25 * droop_m)
+    tip = start + length_m * direction + (0.0, 0.0, -droop_m)
+    tree.add_segment(start, mid, radius_m)
+    tree.add_segment(mid, tip, 0.65 * radius_m)
+
+
+def fruiting_wall_trees(cfg: FruitingWallConfig, rng: np.random.Generator) -> list[TreeGeometry]:
+    """Trunks and scaffold branches of a tall-spindle row along y at ``cfg.row_x_m``."""
+    n_trees = max(1, int(math.floor(cfg.row_length_m / cfg.tree_spacing_m + 1e-9)))
+    ys = (np.arange(n_trees) - 0.5 * (n_trees - 1)) * cfg.tree_spacing_m
+    half_depth, half_gap = 0.5 * cfg.canopy_depth_m, 0.5 * cfg.tree_spacing_m
+    trees = []
+    for k, y in enumerate(ys):
+        base = np.array([cfg.row_x_m + rng.uniform(-0.02, 0.02), y + rng.uniform(-0.03, 0.03), 0.0])
+        tree = TreeGeometry(f"tree{k}", base, cfg.tree_height_m)
+        top = base + (rng.uniform(-0.03, 0.03), rng.uniform(-0.03, 0.03), cfg.tree_height_m)
+        mid = base + 0.5 * (top - base)
+        tree.add_segment(base, mid, cfg.trunk_radius_m)
+        tree.add_segment(mid, top, 0.6 * cfg.trunk_radius_m)
+        z = cfg.lowest_branch_m + rng.uniform(0.0, 0.5 * cfg.branch_spacing_m)
+        azimuth = rng.uniform(0.0, 2.0 * math.pi)
+        while z < cfg.tree_height_m - 0.15:
+            azimuth += math.radians(137.5) + rng.uniform(-0.4, 0.4)  # phyllotaxis-like spread
+            d = np.array([math.cos(azimuth), math.sin(azimuth), 0.0])
+            # Longest horizontal run that stays inside the canopy box, shorter toward the top (spindle).
+            limit = min(half_depth / max(abs(d[0]), 1e-6), half_gap / max(abs(d[1]), 1e-6), 0.6)
+            taper = 1.0 - 0.55 * max(0.0, (z - cfg.lowest_branch_m) / (cfg.tree_height_m - cfg.lowest_branch_m))
+            length = limit * taper * rng.uniform(0.75, 0.97)
+            frac = z / cfg.tree_height_m
+            trunk_r = cfg.trunk_radius_m * (1.0 - 0.6 * frac)
+            start = base + (top - base) * (z / cfg.tree_height_m) + trunk_r * 0.5 * d
+            radius = cfg.branch_radius_m * (1.0 - 0.4 * frac)
+            _droop_branch(tree, start, d, length, radius, droop_m=rng.uniform(0.02, 0.12) * length / 0.4)
+            z += cfg.branch_spacing_m * rng.uniform(0.7, 1.3)
+        tree.structural = len(tree.seg_a)
+        trees.append(tree)
+    return trees
+
+
+def round_canopy_tree(cfg: RoundCanopyConfig, rng: np.random.Generator) -> TreeGeometry:
+    """Trunk, scaffold limbs and secondary branches of one citrus tree with a spherical crown."""
+    base = np.array([cfg.tree_x_m, 0.0, 0.0])
+    centre = np.array([cfg.tree_x_m, 0.0, cfg.crown_centre_z_m])
+    tree = TreeGeometry("tree0", base, cfg.crown_centre_z_m + cfg.crown_radius_m)
+    fork = centre - (0.0, 0.0, 0.45 * cfg.crown_radius_m)
+    tree.add_segment(base, fork, cfg.trunk_radius_m)
+    limb_r = 3.0 * cfg.branch_radius_m
+    n_limbs = 9
+    for i in range(n_limbs):
+        az = 2.0 * math.pi * (i + rng.uniform(-0.2, 0.2)) / n_limbs
+        el = rng.uniform(0.15, 0.9)
+        d = np.array([math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el)])
+        tip = centre + 0.55 * cfg.crown_radius_m * d
+        tree.add_segment(fork, tip, limb_r)
+        for _ in range(7):  # secondary branches out toward the shell, where the fruit hang
+            az2 = az + rng.uniform(-0.7, 0.7)
+            el2 = float(np.clip(el + rng.uniform(-0.9, 0.6), -0.8, 1.3))
+            d2 = np.array([math.cos(az2) * math.cos(el2), math.sin(az2) * math.cos(el2), math.sin(el2)])
+            end = centre + rng.uniform(0.84, 0.92) * cfg.crown_radius_m * d2
+            tree.add_segment(tip, end, 1.5 * cfg.branch_radius_m)
+    tree.structural = len(tree.seg_a)
+    return tree
+
+
+def grow_spur(tree: TreeGeometry, anchor_m: np.ndarray) -> tuple[np.ndarray, float] | None:
+    """The nearest point on ``tree``'s structural wood to reach from ``anchor_m`` (spur start), or None."""
+    a, b, r = tree.arrays()
+    a, b, r = a[: tree.structural], b[: tree.structural], r[: tree.structural]
+    dist, closest = segment_point_distance(a, b, anchor_m)
+    # Prefer wood at or above the anchor: a fruit hangs, so its spur should not come up from below.
+    above = closest[:, 2] >= anchor_m[2] - 0.03
+    if not np.any(above):
+        return None
+    dist = np.where(above, dist, np.inf)
+    i = int(np.argmin(dist))
+    if dist[i] - r[i] > MAX_SPUR_LENGTH_M:
+        return None
+    return closest[i], float(dist[i])
+
+
+def random_unit_quaternion(rng: np.random.Generator) -> tuple[float, float, float, float]:
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+
+
+def add_leaf(tree: TreeGeometry, centre: np.ndarray, cfg: LeafConfig, rng: np.random.Generator) -> None:
+    scale = rng.uniform(0.7, 1.3, size=3)
+    tree.leaf_centres.append(np.asarray(centre, float))
+    tree.leaf_semi_axes.append(0.5 * np.asarray(cfg.size_m) * scale)
+    tree.leaf_orientations.append(random_unit_quaternion(rng))
+
+
+# --- bodies --------------------------------------------------------------------------------------
+
+
+def _quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (xyzw) turning +z onto ``direction``."""
+    d = direction / np.linalg.norm(direction)
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(z, d)
+    s = np.linalg.norm(axis)
+    if s < 1e-9:
+        return (0.0, 0.0, 0.0, 1.0) if d[2] > 0 else (1.0, 0.0, 0.0, 0.0)
+    angle = math.atan2(s, float(z @ d))
+    axis /= s
+    h = math.sin(0.5 * angle)
+    return (float(axis[0] * h), float(axis[1] * h), float(axis[2] * h), math.cos(0.5 * angle))
+
+
+def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, float, float]) -> int:
+    """One static body per tree: every trunk, branch and spur segment is a capsule of a compound shape."""
+    a, b, r = tree.arrays()
+    origin = tree.base_m
+    mids = (0.5 * (a + b) - origin).tolist()
+    lengths = np.linalg.norm(b - a, axis=1)
+    quats = [_quat_z_to(bb - aa) for aa, bb in zip(a, b, strict=True)]
+    n = len(r)
+    collision = p.createCollisionShapeArray(
+        shapeTypes=[p.GEOM_CAPSULE] * n, radii=r.tolist(), lengths=lengths.tolist(),
+        collisionFramePositions=mids, collisionFrameOrientations=quats, physicsClientId=client)
+    visual = p.createVisualShapeArray(
+        shapeTypes=[p.GEOM_CAPSULE] * n, radii=r.tolist(), lengths=lengths.tolist(),
+        visualFramePositions=mids, visualFrameOrientations=quats, physicsClientId=client)
+    body = p.createMultiBody(0.0, collision, visual, basePosition=tuple(origin), physicsClientId=client)
+    p.changeVisualShape(body, -1, rgbaColor=(*colour_rgb, 1.0), specularColor=(0.05, 0.05, 0.05),
+                        physicsClientId=client)
+    p.changeDynamics(body, -1, lateralFriction=0.9, physicsClientId=client)
+    return body
+
+
+def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig) -> list[int]:
+    """Leaf clusters as a few static bodies: one merged mesh each (visual), boxes when they collide."""
+    if not tree.leaf_centres:
+        return []
+    mesh = unit_sphere_obj_path(LEAF_MESH_SUBDIVISIONS)
+    bodies = []
+    for start in range(0, len(tree.leaf_centres), LEAVES_PER_BODY):
+        idx = range(start, min(start + LEAVES_PER_BODY, len(tree.leaf_centres)))
+        origin = tree.leaf_centres[idx[0]]
+        visual = p.createVisualShapeArray(
+            shapeTypes=[p.GEOM_MESH] * len(idx), fileNames=[mesh] * len(idx),
+            meshScales=[tree.leaf_semi_axes[i].tolist() for i in idx],
+            visualFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
+            visualFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
+        collision = -1
+        if cfg.collide:
+            collision = p.createCollisionShapeArray(
+                shapeTypes=[p.GEOM_BOX] * len(idx),
+                halfExtents=[(tree.leaf_semi_axes[i] * 0.8).tolist() for i in idx],
+                collisionFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
+                collisionFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
+        body = p.createMultiBody(0.0, collision, visual, basePosition=tuple(origin), physicsClientId=client)
+        p.changeVisualShape(body, -1, rgbaColor=(*cfg.colour_rgb, 1.0), specularColor=(0.05, 0.05, 0.05),
+                            physicsClientId=client)
+        bodies.append(body)
+    return bodies

@@ -1,0 +1,418 @@
+"""Build a scenario's world on one pybullet client: ground, orchard, fruit on stems, bins, robot.
+
+``build(client, scenario, rng)`` draws everything from the one ``numpy.random.Generator`` it is given,
+in a fixed order, so the same seed gives the same scene bit for bit. The fruit are placed by
+rejection sampling inside the scenario's working section with a clearance to every branch, spur and
+other fruit, and each hangs still at its equilibrium from the start (no settling drift).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from workcell.bins import Bin, create_bin_body
+from workcell.errors import InputError
+from workcell.fruit import DetachEvent, Fruit, FruitTraits, StemMonitor, create_fruit_body, draw_traits
+from workcell.orchard import (
+    SPUR_RADIUS_M,
+    TreeGeometry,
+    add_leaf,
+    create_leaf_bodies,
+    create_wood_body,
+    fruiting_wall_trees,
+    grow_spur,
+    round_canopy_tree,
+    segment_point_distance,
+)
+from workcell.scenario import Scenario
+from workcell.sim import Simulation
+
+log = logging.getLogger(__name__)
+
+ATTEMPTS_PER_FRUIT = 400
+ATTEMPTS_PER_LEAF = 12
+
+
+@dataclass(frozen=True)
+class Tree:
+    """A tree in the scene: its wood body (collides) and leaf bodies (collide only if the scenario says)."""
+
+    name: str
+    position_m: tuple[float, float, float]
+    height_m: float
+    wood_body_id: int
+    leaf_body_ids: tuple[int, ...]
+    leaves_collide: bool
+    segments: int
+    leaf_clusters: int
+
+    @property
+    def body_ids(self) -> tuple[int, ...]:
+        return (self.wood_body_id, *self.leaf_body_ids)
+
+    def collision_body_ids(self) -> tuple[int, ...]:
+        return self.body_ids if self.leaves_collide else (self.wood_body_id,)
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "position_m": self.position_m,
+            "height_m": self.height_m,
+            "wood_body_id": self.wood_body_id,
+            "leaf_body_ids": list(self.leaf_body_ids),
+            "leaves_collide": self.leaves_collide,
+            "segments": self.segments,
+            "leaf_clusters": self.leaf_clusters,
+        }
+
+
+class Scene:
+    """Everything in the world of one scenario, with the truth kept for scoring."""
+
+    def __init__(self, client: int, sim: Simulation, scenario: Scenario, robot: Any, ground_id: int,
+                 fruits: list[Fruit], trees: list[Tree], bins: list[Bin], monitor: StemMonitor,
+                 seed: int | None) -> None:
+        self.client = client
+        self.sim = sim
+        self.scenario = scenario
+        self.robot = robot
+        self.ground_id = ground_id
+        self.fruits = fruits
+        self.trees = trees
+        self.bins = bins
+        self.monitor = monitor
+        self.seed = seed
+        self._by_id = {f.id: f for f in fruits}
+
+    @property
+    def detach_events(self) -> list[DetachEvent]:
+        """Every stem that broke or was clipped, in order."""
+        return self.monitor.events
+
+    def fruit(self, fruit_id: str) -> Fruit:
+        return self._by_id[fruit_id]
+
+    def fruit_of_body(self, body_id: int) -> Fruit | None:
+        for f in self.fruits:
+            if f.body_id == body_id:
+                return f
+        return None
+
+    def fruit_body_ids(self) -> tuple[int, ...]:
+        return tuple(f.body_id for f in self.fruits)
+
+    def obstacle_body_ids(self) -> tuple[int, ...]:
+        """Bodies the robot must not hit: ground, wood (and leaves when they collide), bins."""
+        ids = [self.ground_id]
+        for tree in self.trees:
+            ids.extend(tree.collision_body_ids())
+        ids.extend(b.body_id for b in self.bins)
+        return tuple(ids)
+
+    def grade_of(self, diameter_m: float) -> str:
+        return self.scenario.grade_of(diameter_m)
+
+    def bin_for_grade(self, grade: str) -> Bin:
+        for b in self.bins:
+            if b.grade == grade:
+                return b
+        raise KeyError(grade)
+
+    def clip(self, fruit_id: str) -> DetachEvent:
+        """Cut a fruit's stem (the harvest's clipper; the episode calls this while the hand holds it)."""
+        return self.monitor.clip(self.fruit(fruit_id), self.sim.sim_time_s)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ground truth per DESIGN.md's ``scene`` contract."""
+        fruits = []
+        for f in self.fruits:
+            fruits.append({
+                "id": f.id,
+                "species": f.species,
+                "position_m": f.position_m(),
+                "true_diameter_m": f.true_diameter_m,
+                "true_dims_m": f.true_dims_m,
+                "mass_kg": f.mass_kg,
+                "density_kg_m3": f.density_kg_m3,
+                "detach_force_n": f.detach_force_n,
+                "detach_torque_nm": f.detach_torque_nm,
+                "detach_method": f.detach_method,
+                "stem_length_m": f.stem_length_m,
+                "stem_anchor_m": f.anchor_m,
+                "grade": self.grade_of(f.true_diameter_m),
+                "attached": f.attached,
+                "body_id": f.body_id,
+            })
+        return {
+            "scenario": self.scenario.name,
+            "seed": self.seed,
+            "orchard": self.scenario.orchard.kind,
+            "grading_rule": self.scenario.grading.rule,
+            "platform": {"position_m": self.scenario.platform.position_m, "yaw_rad": self.scenario.platform.yaw_rad},
+            "fruits": fruits,
+            "trees": [t.to_json() for t in self.trees],
+            "bins": [b.to_json() for b in self.bins],
+            "ground_body_id": self.ground_id,
+            "robot_body_id": None if self.robot is None else self.robot.body_id,
+        }
+
+
+# --- building ------------------------------------------------------------------------------------
+
+
+def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simulation | None = None, *,
+          seed: int | None = None, with_robot: bool = True) -> Scene:
+    """Build ``scenario``'s scene on ``client`` from ``rng`` (``seed`` is only recorded in the JSON).
+
+    Raises InputError when the scenario's fruit cannot all be placed (too many for the working section).
+    """
+    if sim is None:
+        sim = Simulation(client, time_step_s=scenario.physics.time_step_s,
+                         solver_iterations=scenario.physics.solver_iterations)
+    render_off = _RenderingPaused(client)
+    with render_off:
+        ground = _create_ground(client, scenario)
+        geometries = _tree_geometries(scenario, rng)
+        placed = _place_fruit(scenario, geometries, rng)
+        _place_leaves(scenario, geometries, placed, rng)
+        trees = []
+        for geo in geometries:
+            wood = create_wood_body(client, geo, scenario.orchard.wood_colour_rgb)
+            leaves = create_leaf_bodies(client, geo, scenario.orchard.leaves)
+            trees.append(Tree(geo.name, tuple(float(v) for v in geo.base_m), geo.height_m, wood, tuple(leaves),
+                              scenario.orchard.leaves.collide, len(geo.seg_r), len(geo.leaf_centres)))
+        fruits = []
+        for k, (traits, centre, yaw) in enumerate(placed):
+            body, stem = create_fruit_body(client, traits, centre, yaw)
+            anchor = centre + (0.0, 0.0, 0.5 * traits.dims_m[2] + traits.stem_length_m)
+            fruits.append(Fruit(client, f"f{k:02d}", traits, body, stem, anchor))
+        bins = [create_bin_body(client, g, scenario.grading.bin_colour_rgb) for g in scenario.grading.grades]
+        bin_objs = [Bin(g, body, fruits) for g, body in zip(scenario.grading.grades, bins, strict=True)]
+        robot = _create_robot(client, scenario) if with_robot else None
+    monitor = StemMonitor(client, fruits, sim.time_step_s)
+    sim.add_hook(monitor)
+    log.debug("built %s: %d fruit, %d trees", scenario.name, len(fruits), len(trees))
+    return Scene(client, sim, scenario, robot, ground, fruits, trees, bin_objs, monitor, seed)
+
+
+class _RenderingPaused:
+    """Building many bodies is faster with the (GUI) renderer paused; harmless in DIRECT mode."""
+
+    def __init__(self, client: int) -> None:
+        self.client = client
+
+    def __enter__(self) -> None:
+        p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 0, physicsClientId=self.client)
+
+    def __exit__(self, *exc: object) -> None:
+        p.configureDebugVisualizer(p.COV_ENABLE_RENDERING, 1, physicsClientId=self.client)
+
+
+def _create_robot(client: int, scenario: Scenario) -> Any:
+    from workcell.robot import Robot
+
+    return Robot(client, scenario.platform.position_m, scenario.platform.yaw_rad)
+
+
+def _create_ground(client: int, scenario: Scenario) -> int:
+    collision = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
+    visual = p.createVisualShape(p.GEOM_BOX, halfExtents=(12.0, 12.0, 0.005), visualFramePosition=(0, 0, -0.005),
+                                 rgbaColor=(*scenario.orchard.ground_colour_rgb, 1.0), physicsClientId=client)
+    ground = p.createMultiBody(0.0, collision, visual, physicsClientId=client)
+    p.changeDynamics(ground, -1, lateralFriction=0.9, physicsClientId=client)
+    return ground
+
+
+def _tree_geometries(scenario: Scenario, rng: np.random.Generator) -> list[TreeGeometry]:
+    orchard = scenario.orchard
+    if orchard.kind == "fruiting_wall":
+        return fruiting_wall_trees(orchard.fruiting_wall, rng)
+    return [round_canopy_tree(orchard.round_canopy, rng)]
+
+
+def _species_counts(scenario: Scenario) -> list[int]:
+    """Fruit per species by the largest-remainder rule, so the counts sum to ``fruit_count``."""
+    n = scenario.orchard.fruit_count
+    raw = [s.fraction * n for s in scenario.species]
+    counts = [math.floor(r) for r in raw]
+    order = sorted(range(len(raw)), key=lambda i: (counts[i] - raw[i], i))
+    for i in order[: n - sum(counts)]:
+        counts[i] += 1
+    return counts
+
+
+class _Placement:
+    """Fruit placed so far, for the clearance checks."""
+
+    def __init__(self) -> None:
+        self.centres: list[np.ndarray] = []
+        self.radii: list[float] = []
+        self.spur_a: list[np.ndarray] = []
+        self.spur_b: list[np.ndarray] = []
+
+    def clear_of_fruit(self, centre: np.ndarray, radius: float, clearance: float) -> bool:
+        if not self.centres:
+            return True
+        d = np.linalg.norm(np.array(self.centres) - centre, axis=1)
+        return bool(np.all(d > np.array(self.radii) + radius + clearance))
+
+    def clear_of_spurs(self, centre: np.ndarray, radius: float, clearance: float) -> bool:
+        if not self.spur_a:
+            return True
+        d, _ = segment_point_distance(np.array(self.spur_a), np.array(self.spur_b), centre)
+        return bool(np.all(d > radius + SPUR_RADIUS_M + clearance))
+
+    def spur_clear_of_fruit(self, a: np.ndarray, b: np.ndarray, clearance: float) -> bool:
+        if not self.centres:
+            return True
+        centres = np.array(self.centres)
+        d, _ = segment_point_distance(np.repeat(a[None], len(centres), 0), np.repeat(b[None], len(centres), 0),
+                                      centres)  # one segment against many points
+        return bool(np.all(d > np.array(self.radii) + SPUR_RADIUS_M + clearance))
+
+
+def _sample_centre(scenario: Scenario, rng: np.random.Generator) -> np.ndarray | None:
+    ws = scenario.episode.working_section
+    lo, hi = np.array(ws.min_m), np.array(ws.max_m)
+    orchard = scenario.orchard
+    if orchard.kind == "fruiting_wall":
+        w = orchard.fruiting_wall
+        lo[0] = max(lo[0], w.row_x_m - 0.5 * w.canopy_depth_m)
+        hi[0] = min(hi[0], w.row_x_m + 0.5 * w.canopy_depth_m)
+        hi[2] = min(hi[2], w.tree_height_m - 0.1)
+        if np.any(lo >= hi):
+            return None
+        return rng.uniform(lo, hi)
+    c = orchard.round_canopy
+    y, z = rng.uniform(lo[1], hi[1]), rng.uniform(lo[2], hi[2])
+    r = c.crown_radius_m + rng.uniform(*sorted(c.fruit_depth_m))
+    disc = r * r - y * y - (z - c.crown_centre_z_m) ** 2
+    if disc <= 0.0:
+        return None
+    x = c.tree_x_m - math.sqrt(disc)
+    if not lo[0] <= x <= hi[0]:
+        return None
+    return np.array([x, y, z])
+
+
+def _place_fruit(scenario: Scenario, trees: list[TreeGeometry],
+                 rng: np.random.Generator) -> list[tuple[FruitTraits, np.ndarray, float]]:
+    traits: list[FruitTraits] = []
+    for species, count in zip(scenario.species, _species_counts(scenario), strict=True):
+        traits.extend(draw_traits(species, count, rng))
+    traits = [traits[i] for i in rng.permutation(len(traits))]
+    clearance = scenario.orchard.fruit_clearance_m
+    ws = scenario.episode.working_section
+    placement = _Placement()
+    placed: list[tuple[FruitTraits, np.ndarray, float]] = []
+    for t in traits:
+        radius = t.bounding_radius_m
+        half_h = 0.5 * t.dims_m[2]
+        for _ in range(ATTEMPTS_PER_FRUIT):
+            centre = _sample_centre(scenario, rng)
+            if centre is None or not ws.contains(centre):
+                continue
+            if not placement.clear_of_fruit(centre, radius, clearance):
+                continue
+            if not placement.clear_of_spurs(centre, radius, clearance):
+                continue
+            if not _clear_of_wood(trees, centre, radius, clearance):
+                continue
+            anchor = centre + (0.0, 0.0, half_h + t.stem_length_m)
+            tree = min(trees, key=lambda g: float(np.linalg.norm((g.base_m - anchor)[:2])))
+            spur = grow_spur(tree, anchor)
+            if spur is None:
+                continue
+            start, _ = spur
+            if not placement.spur_clear_of_fruit(start, anchor, clearance):
+                continue
+            own, _ = segment_point_distance(start[None], anchor[None], centre)
+            if own[0] < half_h + 0.5 * t.stem_length_m:  # the spur would run into its own fruit
+                continue
+            if np.linalg.norm(anchor - start) > 1e-3:
+                tree.add_segment(start, anchor + (0.0, 0.0, SPUR_RADIUS_M), SPUR_RADIUS_M)
+                placement.spur_a.append(start)
+                placement.spur_b.append(anchor)
+            placement.centres.append(centre)
+            placement.radii.append(radius)
+            placed.append((t, centre, float(rng.uniform(-math.pi, math.pi))))
+            break
+        else:
+            raise InputError(scenario.source or scenario.name, "orchard.fruit_count",
+                             f"only {len(placed)} of {len(traits)} fruit fit in the working section with "
+                             f"{clearance:g} m clearance; lower fruit_count or enlarge episode.working_section")
+    return placed
+
+
+def _clear_of_wood(trees: list[TreeGeometry], centre: np.ndarray, radius: float, clearance: float) -> bool:
+    for tree in trees:
+        a, b, r = tree.arrays()
+        if len(r) == 0:
+            continue
+        d, _ = segment_point_distance(a, b, centre)
+        if np.any(d - r < radius + clearance):
+            return False
+    return True
+
+
+def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
+                  placed: list[tuple[FruitTraits, np.ndarray, float]], rng: np.random.Generator) -> None:
+    """Leaf clusters along the wood (and on the crown's shell for a round canopy)."""
+    cfg = scenario.orchard.leaves
+    if cfg.clusters == 0:
+        return
+    centres = np.array([c for _, c, _ in placed]) if placed else np.zeros((0, 3))
+    radii = np.array([t.bounding_radius_m for t, _, _ in placed])
+    camera = np.array(scenario.camera.platform.position_m)
+    lengths = []
+    for tree in trees:
+        a, b, _ = tree.arrays()
+        lengths.append(np.linalg.norm(b - a, axis=1))
+    weights = np.array([ln.sum() for ln in lengths])
+    per_tree = np.floor(cfg.clusters * weights / weights.sum()).astype(int)
+    per_tree[: cfg.clusters - per_tree.sum()] += 1
+    canopy = scenario.orchard.round_canopy
+    for tree, seg_len, n in zip(trees, lengths, per_tree, strict=True):
+        a, b, _ = tree.arrays()
+        prob = seg_len / seg_len.sum()
+        for k in range(int(n)):
+            for _ in range(ATTEMPTS_PER_LEAF):
+                if canopy is not None and k % 2 == 0:  # half on the shell, facing the platform more often
+                    d = rng.normal(size=3)
+                    d /= np.linalg.norm(d)
+                    if d[0] > 0 and rng.uniform() < 0.6:
+                        d[0] = -d[0]
+                    r = canopy.crown_radius_m * rng.uniform(0.86, 1.0)
+                    centre = np.array([canopy.tree_x_m, 0.0, canopy.crown_centre_z_m]) + r * d
+                else:
+                    i = rng.choice(len(prob), p=prob)
+                    offset = rng.normal(size=3)
+                    offset *= rng.uniform(0.03, 0.11) / np.linalg.norm(offset)
+                    centre = a[i] + rng.uniform(0.15, 1.0) * (b[i] - a[i]) + offset
+                size = 0.5 * max(cfg.size_m) * 1.3
+                if centre[2] < 0.3 or not _leaf_ok(centre, size, min(cfg.size_m) * 0.5, centres, radii, camera, cfg):
+                    continue
+                add_leaf(tree, centre, cfg, rng)
+                break
+
+
+def _leaf_ok(centre: np.ndarray, size: float, thickness: float, fruit_centres: np.ndarray, radii: np.ndarray,
+             camera: np.ndarray, cfg: Any) -> bool:
+    if len(fruit_centres) == 0:
+        return True
+    d = np.linalg.norm(fruit_centres - centre, axis=1)
+    keep_out = radii + (size + 0.01 if cfg.collide else thickness)
+    if np.any(d < keep_out):
+        return False
+    if cfg.keep_fruit_centres_visible:
+        n = len(fruit_centres)
+        sight, _ = segment_point_distance(np.repeat(camera[None], n, 0), fruit_centres, centre)
+        if np.any(sight < size):
+            return False
+    return True
