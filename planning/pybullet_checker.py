@@ -1,0 +1,322 @@
+"""The pybullet side of planning: a collision checker and kinematics, via an invisible planning twin.
+
+This is the only planning module that imports pybullet. OMPL gets :meth:`CollisionChecker.is_valid`;
+the IK solver gets :class:`PyBulletKinematics`.
+
+Why a twin. The simulated robot is loaded without pybullet's self-collision flag (its fingers must
+touch the palm, fruit, each other), and teleporting it for every speculative check would disturb
+the episode. So the checker loads a second copy of the same URDF on the same client, with
+self-collision on (direct parents excluded), its collisions with the real robot filtered out, and parks it
+far above the scene. A check moves the twin onto the robot's base, sets its arm joints, runs one
+``performCollisionDetection`` and reads the twin's contacts: self-contacts minus the SRDF's
+disabled pairs (and pairs rigidly fixed to each other in the hand), and contacts with obstacles.
+The real robot and every other body are never touched, so the world is left exactly as found;
+the twin is parked again after each check (or at the end of a :meth:`session`), and removed by
+:meth:`close`. Never step physics while a session is open.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+log = logging.getLogger(__name__)
+
+PARK_OFFSET_M = np.array([0.0, 0.0, 500.0])
+"""Where the twin waits between checks, relative to the robot's base: far outside every camera."""
+
+
+@dataclass(frozen=True)
+class TargetAllowance:
+    """Contacts with ``body_id`` are allowed while the TCP is within ``radius_m`` of ``position_m``.
+
+    This is how the target fruit is allowed in the last centimetres of the approach only.
+    """
+
+    body_id: int
+    position_m: tuple[float, float, float]
+    radius_m: float
+
+
+class Contact:
+    """One reported twin contact, as a named record (``pybullet.getContactPoints`` fields used here)."""
+
+    __slots__ = ("body_b", "distance_m", "link_a", "link_b")
+
+    def __init__(self, raw: Sequence[Any]) -> None:
+        self.body_b = int(raw[2])
+        self.link_a = int(raw[3])
+        self.link_b = int(raw[4])
+        self.distance_m = float(raw[8])
+
+
+def _robot_parts(robot: Any) -> tuple[int, int, Sequence[int], str, Any]:
+    """(client, body_id, arm joint indices, tcp link name, urdf path) from a ``workcell.robot.Robot``."""
+    return robot.client, robot.body_id, tuple(robot.arm_joint_indices), robot.spec.tcp_link, robot.spec.urdf_path
+
+
+class CollisionChecker:
+    """``is_valid(q)`` for the robot's arm q against itself (minus SRDF pairs) and the obstacles.
+
+    ``obstacle_body_ids``: bodies that count (None: every body but the robot). ``disabled_pairs``:
+    link-name pairs to ignore (``workcell.robot.disabled_collision_pairs(srdf)``). ``allowed_body_ids``:
+    bodies whose contacts never count (e.g. the fruit held in the hand). ``margin_m``: a state is
+    invalid when any counted pair is closer than this (a safety margin that makes a check step of up
+    to ``2 * margin_m`` of robot-point travel conservative).
+    """
+
+    def __init__(
+        self,
+        client: int,
+        robot: Any,
+        obstacle_body_ids: Iterable[int] | None,
+        disabled_pairs: Iterable[frozenset[str]] = (),
+        allowed_body_ids: Iterable[int] = (),
+        *,
+        margin_m: float = 0.0,
+        target: TargetAllowance | None = None,
+    ) -> None:
+        rclient, self._robot_id, arm_joints, tcp_link, urdf_path = _robot_parts(robot)
+        if rclient != client:
+            raise ValueError("the robot lives on another pybullet client")
+        if not margin_m >= 0.0:
+            raise ValueError(f"margin_m must be >= 0, got {margin_m!r}")
+        self.client = client
+        self.margin_m = float(margin_m)
+        self._arm_joints = list(arm_joints)
+        self._dof = len(self._arm_joints)
+        self.lower = np.array(robot.arm_lower, dtype=float)
+        self.upper = np.array(robot.arm_upper, dtype=float)
+        self.obstacle_body_ids = None if obstacle_body_ids is None else frozenset(int(b) for b in obstacle_body_ids)
+        self.allowed_body_ids = frozenset(int(b) for b in allowed_body_ids)
+        self.target = target
+        self.checks = 0
+        self._session_depth = 0
+
+        base_pos, base_orn = p.getBasePositionAndOrientation(self._robot_id, physicsClientId=client)
+        self._base_pos = np.array(base_pos)
+        self._base_orn = tuple(base_orn)
+        self.twin_id = p.loadURDF(
+            str(urdf_path), basePosition=(self._base_pos + PARK_OFFSET_M).tolist(), baseOrientation=self._base_orn,
+            useFixedBase=True,
+            flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+            physicsClientId=client,
+        )
+        n = p.getNumJoints(self.twin_id, physicsClientId=client)
+        infos = [p.getJointInfo(self.twin_id, j, physicsClientId=client) for j in range(n)]
+        self._link_names = {-1: p.getBodyInfo(self.twin_id, physicsClientId=client)[0].decode()}
+        self._link_names.update({int(i[0]): i[12].decode() for i in infos})
+        self._link_index = {name: idx for idx, name in self._link_names.items()}
+        self._tcp_link = self._link_index[tcp_link]
+        parents = {int(i[0]): int(i[16]) for i in infos}
+        self._parents = parents
+        self._ignored_self = self._ignored_self_pairs(disabled_pairs, parents)
+
+        # the twin never collides with the real robot, never shows in a picture, and holds still
+        for a in range(-1, n):
+            p.changeVisualShape(self.twin_id, a, rgbaColor=(0, 0, 0, 0), physicsClientId=client)
+            for b in range(-1, p.getNumJoints(self._robot_id, physicsClientId=client)):
+                p.setCollisionFilterPair(self.twin_id, self._robot_id, a, b, 0, physicsClientId=client)
+        # copy every non-arm joint (the hand's preshape) from the real robot, then freeze the twin
+        movable = [j for j in range(n) if infos[j][2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
+        self._arm_dof_slots = [movable.index(j) for j in self._arm_joints]  # positions in IK's output
+        real_states = p.getJointStates(self._robot_id, movable, physicsClientId=client)
+        for j, state in zip(movable, real_states, strict=True):
+            p.resetJointState(self.twin_id, j, state[0], 0.0, physicsClientId=client)
+        p.setJointMotorControlArray(self.twin_id, movable, p.VELOCITY_CONTROL, targetVelocities=[0.0] * len(movable),
+                                    forces=[1e6] * len(movable), physicsClientId=client)
+        self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
+                                                                physicsClientId=client)])
+
+    # --- set-up helpers ---------------------------------------------------------------------------------
+
+    def _ignored_self_pairs(self, disabled_pairs: Iterable[frozenset[str]], parents: dict[int, int]) -> frozenset:
+        """Link-index pairs whose contacts never count: SRDF pairs, and pairs with no arm joint between."""
+        ignored = set()
+        for pair in disabled_pairs:
+            names = tuple(pair)
+            if len(names) == 2 and all(name in self._link_index for name in names):
+                ignored.add(frozenset(self._link_index[name] for name in names))
+        arm = set(self._arm_joints)
+
+        def rigid_group(link: int) -> int:
+            while link != -1 and link not in arm:
+                link = parents[link]
+            return link
+
+        links = list(self._link_names)
+        for i, a in enumerate(links):
+            for b in links[i + 1:]:
+                if rigid_group(a) == rigid_group(b):
+                    ignored.add(frozenset((a, b)))
+        return frozenset(ignored)
+
+    # --- the twin's pose ---------------------------------------------------------------------------------
+
+    def _place(self, active: bool) -> None:
+        pos = self._base_pos if active else self._base_pos + PARK_OFFSET_M
+        p.resetBasePositionAndOrientation(self.twin_id, pos.tolist(), self._base_orn, physicsClientId=self.client)
+
+    @contextlib.contextmanager
+    def session(self) -> Iterator[CollisionChecker]:
+        """Keep the twin in place for many checks (a planning call); park it afterwards. No physics inside."""
+        if self._session_depth == 0:
+            self._place(True)
+        self._session_depth += 1
+        try:
+            yield self
+        finally:
+            self._session_depth -= 1
+            if self._session_depth == 0:
+                self._place(False)
+
+    def set_twin_q(self, q: Sequence[float]) -> None:
+        p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, [[float(v)] for v in q],
+                                   physicsClientId=self.client)
+
+    # --- the check ---------------------------------------------------------------------------------------
+
+    def _counted(self, c: Contact, margin_m: float) -> bool:
+        if c.distance_m >= margin_m:
+            return False
+        if c.body_b == self.twin_id:
+            return frozenset((c.link_a, c.link_b)) not in self._ignored_self
+        if c.body_b == self._robot_id or c.body_b in self.allowed_body_ids:
+            return False
+        if self.obstacle_body_ids is not None and c.body_b not in self.obstacle_body_ids:
+            return False
+        if self.target is not None and c.body_b == self.target.body_id:
+            tcp = np.array(p.getLinkState(self.twin_id, self._tcp_link, physicsClientId=self.client)[4])
+            return bool(np.linalg.norm(tcp - np.asarray(self.target.position_m)) > self.target.radius_m)
+        return True
+
+    def contacts(self, q: Sequence[float], margin_m: float | None = None) -> list[tuple[str, str | int]]:
+        """The counted contacts at ``q`` as (twin link name, other link name or body id): for diagnostics."""
+        margin = self.margin_m if margin_m is None else margin_m
+        with self.session():
+            self.set_twin_q(q)
+            p.performCollisionDetection(physicsClientId=self.client)
+            found = [Contact(raw) for raw in p.getContactPoints(bodyA=self.twin_id, physicsClientId=self.client)]
+        out = []
+        for c in found:
+            if self._counted(c, margin):
+                other = self._link_names[c.link_b] if c.body_b == self.twin_id else c.body_b
+                out.append((self._link_names[c.link_a], other))
+        return out
+
+    def is_valid(self, q: Sequence[float]) -> bool:
+        """True when arm configuration ``q`` is within limits and free of counted contacts (with margin)."""
+        return self._check(q, self.margin_m)
+
+    def is_valid_exact(self, q: Sequence[float]) -> bool:
+        """As :meth:`is_valid` without the safety margin (for re-checking a finished path)."""
+        return self._check(q, 0.0)
+
+    def _check(self, q: Sequence[float], margin_m: float) -> bool:
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._dof,) or not np.all(np.isfinite(q)):
+            return False
+        if np.any(q < self.lower - 1e-9) or np.any(q > self.upper + 1e-9):
+            return False
+        self.checks += 1
+        with self.session():
+            self.set_twin_q(q)
+            p.performCollisionDetection(physicsClientId=self.client)
+            raw = p.getContactPoints(bodyA=self.twin_id, physicsClientId=self.client)
+            for r in raw:
+                if r[8] < margin_m and self._counted(Contact(r), margin_m):
+                    return False
+        return True
+
+    # --- kinematics on the twin (no effect on the real robot) ----------------------------------------
+
+    def tcp_pose(self, q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """World TCP position (m) and quaternion (xyzw) at arm configuration ``q``."""
+        with self.session():
+            self.set_twin_q(q)
+            state = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
+                                   physicsClientId=self.client)
+        return np.array(state[4]), np.array(state[5])
+
+    def local_ik(self, target_position_m: np.ndarray, target_quat_xyzw: np.ndarray,
+                 seed_q: np.ndarray) -> np.ndarray:
+        """pybullet's damped-least-squares IK on the twin, started from ``seed_q`` (arm joints only move)."""
+        with self.session():
+            self.set_twin_q(seed_q)
+            full = p.calculateInverseKinematics(
+                self.twin_id, self._tcp_link, [float(v) for v in target_position_m],
+                [float(v) for v in target_quat_xyzw], maxNumIterations=200, residualThreshold=1e-6,
+                physicsClientId=self.client,
+            )
+        return np.clip(np.array([full[k] for k in self._arm_dof_slots]), self.lower, self.upper)
+
+    def lever_arms_m(self) -> np.ndarray:
+        """Per arm joint, an upper bound of the distance from its axis to any point of the links it moves.
+
+        Sum of the (rigid) distances between consecutive joint origins from the joint down to each
+        link, plus that link's collision bounding radius; maximised over the links downstream.
+        Prismatic joints get 1 (they move every downstream point by exactly their own travel).
+        """
+        with self.session():
+            self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
+            n = p.getNumJoints(self.twin_id, physicsClientId=self.client)
+            states = [p.getLinkState(self.twin_id, j, computeForwardKinematics=True, physicsClientId=self.client)
+                      for j in range(n)]
+        origin = {j: np.array(states[j][4]) for j in range(n)}
+        radius = {}
+        for j in range(n):
+            shapes = p.getCollisionShapeData(self.twin_id, j, physicsClientId=self.client)
+            com_offset = float(np.linalg.norm(np.array(states[j][0]) - origin[j]))
+            r = 0.0
+            for s in shapes:
+                dims = np.asarray(s[3], dtype=float)
+                local = com_offset + float(np.linalg.norm(s[5]))
+                if s[2] == p.GEOM_BOX:
+                    r = max(r, local + float(np.linalg.norm(dims / 2)))
+                elif s[2] == p.GEOM_CYLINDER:  # dims: length, radius
+                    r = max(r, local + float(np.hypot(dims[1], dims[0] / 2)))
+                elif s[2] == p.GEOM_CAPSULE:
+                    r = max(r, local + float(dims[0] / 2 + dims[1]))
+                else:
+                    r = max(r, local + float(np.max(dims)))
+            radius[j] = r
+        arms = np.zeros(self._dof)
+        for k, joint in enumerate(self._arm_joints):
+            if p.getJointInfo(self.twin_id, joint, physicsClientId=self.client)[2] == p.JOINT_PRISMATIC:
+                arms[k] = 1.0
+                continue
+            best = 0.0
+            for link in range(n):
+                chain, cur = 0.0, link
+                path = []
+                while cur != -1 and cur != joint:
+                    path.append(cur)
+                    cur = self._parents[cur]
+                if cur != joint:
+                    continue  # not downstream of this joint
+                nodes = [joint, *reversed(path)]
+                chain = sum(float(np.linalg.norm(origin[b] - origin[a])) for a, b in zip(nodes[:-1], nodes[1:],
+                                                                                          strict=True))
+                best = max(best, chain + radius[link])
+            arms[k] = best
+        return arms
+
+    # --- lifetime ----------------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Remove the twin from the world."""
+        if self.twin_id is not None and p.isConnected(physicsClientId=self.client):
+            p.removeBody(self.twin_id, physicsClientId=self.client)
+        self.twin_id = None
+
+    def __enter__(self) -> CollisionChecker:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
