@@ -345,14 +345,34 @@ def _in_frame(world_from_frame: np.ndarray, point_world: np.ndarray) -> np.ndarr
     return world_from_frame[:3, :3].T @ (point_world - world_from_frame[:3, 3])
 
 
-def grasp_trial(request: GraspRequest) -> GraspResult:
-    """Run one trial in a fresh DIRECT client of its own (and disconnect it)."""
+def grasp_trial(request: GraspRequest, image_path: str | None = None) -> GraspResult:
+    """Run one trial in a fresh DIRECT client of its own (and disconnect it); optionally a picture."""
     request = request.validated()
     client = p.connect(p.DIRECT)
     try:
-        return run_grasp(client, request)
+        sim = Simulation(client)
+        robot = Robot(client)
+        result = run_grasp(client, request, robot=robot, sim=sim)
+        if image_path:
+            from workcell.output import write_image
+
+            write_image(image_path, render_hand(client, robot))
+        return result
     finally:
         p.disconnect(physicsClientId=client)
+
+
+def render_hand(client: int, robot: Robot, width: int = 640, height: int = 480) -> np.ndarray:
+    """A picture of the hand from the side and slightly above (TinyRenderer, headless)."""
+    tcp = robot.tcp_pose().position_m
+    view = p.computeViewMatrix(cameraEyePosition=(tcp + np.array([-0.05, -0.35, 0.18])).tolist(),
+                               cameraTargetPosition=tcp.tolist(), cameraUpVector=(0, 0, 1),
+                               physicsClientId=client)
+    projection = p.computeProjectionMatrixFOV(fov=45, aspect=width / height, nearVal=0.02, farVal=3.0,
+                                              physicsClientId=client)
+    _, _, rgba, _, _ = p.getCameraImage(width, height, view, projection, renderer=p.ER_TINY_RENDERER,
+                                        physicsClientId=client)
+    return np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)[:, :, :3]
 
 
 __all__ = ["GraspRequest", "GraspResult", "run_grasp", "grasp_trial", "object_position_in_palm_m",

@@ -354,7 +354,7 @@ class Hand:
                 stop = self.upper_rad[j] if tau > 0 else self.lower_rad[j]
                 speed = float(np.clip((stop - q) * STOP_APPROACH_GAIN_1_S, -model.joint_speed_limit_rad_s,
                                       model.joint_speed_limit_rad_s))
-                on_stop = abs(stop - q) < STOP_BAND_RAD
+                on_stop = (stop - q if tau > 0 else q - stop) < STOP_BAND_RAD  # at, or pushed past, the stop
                 velocities.append(speed)
                 forces.append(max(abs(tau), self._stop_torque_nm[j]) if on_stop else abs(tau))
             p.setJointMotorControlArray(self.body_id, joints, p.VELOCITY_CONTROL, targetVelocities=velocities,
