@@ -76,6 +76,7 @@ def from_document(doc: object, source: str) -> StrategyModel:
                            tuple(r["support"])) for r in doc["rules"])
         field = "discretizer"
         discretizer = fcm.Discretizer.from_dict(doc["discretizer"])
+        field = "networks"
         nets = doc["networks"]
         field = "networks.pnn"
         pnn_net = pnn.PNN.from_dict(nets["pnn"])
