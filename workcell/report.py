@@ -24,6 +24,7 @@ from workcell.output import atomic_write_bytes
 
 log = logging.getLogger(__name__)
 
+REALTIME_FACTOR_GOAL = 20.0  # issue 8: at least 20x real time per core
 STAGES = ("perception", "strategy", "planning", "execution")
 PLOTS = {
     "success": "success_by_species_grade.png",
@@ -145,6 +146,8 @@ def _plot_throughput(runs: Sequence[Mapping[str, Any]], rtf: Sequence[float], pa
     left.set_title("Throughput per bench run")
     if rtf:
         right.hist(rtf, bins=min(20, max(5, len(rtf) // 2)), color="tab:orange", edgecolor="white")
+        right.axvline(REALTIME_FACTOR_GOAL, color="black", linestyle="--", label=f"goal {REALTIME_FACTOR_GOAL:g}×")
+        right.legend(fontsize=8)
     right.set_xlabel("realtime factor per episode (sim s / wall s)")
     right.set_ylabel("episodes")
     right.set_title("Realtime factor (one core)")
