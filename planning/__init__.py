@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING, Any
 from planning.ompl_planner import PLANNERS, canonical_planner_name, plan, planner_names
 from planning.results import IKResult, PlanFailure, PlanResult, Trajectory
 from planning.timing import time_parameterize
-from planning.verify import PathCheck, joint_step_for_tcp, recheck_path
+from planning.verify import PathCheck, joint_step_for_tcp, recheck_path, recheck_path_tcp
 
 if TYPE_CHECKING:  # pragma: no cover
     from planning.pybullet_checker import CollisionChecker, PyBulletKinematics
@@ -22,7 +22,7 @@ _PYBULLET_NAMES = {"CollisionChecker", "PyBulletKinematics"}
 __all__ = [
     "PLANNERS", "CollisionChecker", "IKResult", "PathCheck", "PlanFailure", "PlanResult",
     "PyBulletKinematics", "Trajectory", "canonical_planner_name", "joint_step_for_tcp", "plan",
-    "planner_names", "recheck_path", "time_parameterize",
+    "planner_names", "recheck_path", "recheck_path_tcp", "time_parameterize",
 ]
 
 

@@ -70,3 +70,45 @@ def recheck_path(
             if not is_valid(q):
                 return PathCheck(ok=False, checks=checks, first_invalid_q=q, segment_index=i)
     return PathCheck(ok=True, checks=checks)
+
+
+def recheck_path_tcp(
+    path_q: np.ndarray,
+    is_valid: ValidityFn,
+    tcp_position_m: Callable[[np.ndarray], np.ndarray],
+    tcp_step_m: float = 0.005,
+    max_depth: int = 16,
+) -> PathCheck:
+    """Check a path so that consecutive checked states put the TCP at most ``tcp_step_m`` apart.
+
+    Adaptive bisection on the measured TCP positions (FK), so it costs about ``TCP path length /
+    tcp_step_m`` checks rather than the worst-case lever-arm bound of :func:`recheck_path`.
+    """
+    path_q = np.asarray(path_q, dtype=float)
+    if len(path_q) == 0:
+        return PathCheck(ok=False, checks=0)
+    checks = 0
+
+    def check(q: np.ndarray) -> bool:
+        nonlocal checks
+        checks += 1
+        return bool(is_valid(q))
+
+    if not check(path_q[0]):
+        return PathCheck(False, checks, path_q[0].copy(), 0)
+    for i in range(len(path_q) - 1):
+        a, b = path_q[i], path_q[i + 1]
+        if not check(b):
+            return PathCheck(False, checks, b.copy(), i)
+        stack = [(a, np.asarray(tcp_position_m(a)), b, np.asarray(tcp_position_m(b)), 0)]
+        while stack:
+            qa, pa, qb, pb, depth = stack.pop()
+            if np.linalg.norm(pb - pa) <= tcp_step_m or depth >= max_depth:
+                continue
+            qm = 0.5 * (qa + qb)
+            if not check(qm):
+                return PathCheck(False, checks, qm, i)
+            pm = np.asarray(tcp_position_m(qm))
+            stack.append((qm, pm, qb, pb, depth + 1))
+            stack.append((qa, pa, qm, pm, depth + 1))
+    return PathCheck(True, checks)

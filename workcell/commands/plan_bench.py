@@ -1,0 +1,192 @@
+"""``workcell plan-bench SCENARIO``: OMPL planners on random reach queries to pre-grasp poses of fruit.
+
+The query generator uses the scene's ground-truth fruit positions (a benchmark poses queries; it is not
+perception). A query: from the arm's current configuration (the "ready" keyframe, then the previous
+query's goal, as when the arm goes from fruit to fruit) to an IK goal whose TCP stands 8-10 cm in front
+of a fruit on the free side (TCP z along +x into the canopy, hand as in "ready"). Fruit that have no
+verified collision-free IK goal are out of reach and are not counted as queries. Every solved path is
+re-checked without the safety margin at 5 mm TCP resolution.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from workcell.errors import InputError
+
+log = logging.getLogger(__name__)
+
+STANDOFF_M = (0.08, 0.10)
+"""Pre-grasp distance from the fruit's surface along the approach axis."""
+MARGIN_M = 0.005
+"""Planner safety margin (the exact re-check uses none)."""
+JOINT_RESOLUTION = 0.01
+"""OMPL's longest valid segment in joint space (rad; m for the lift): ~1 cm of TCP travel at 1 m reach."""
+VERIFY_STEP_M = 0.005
+
+
+@dataclass(frozen=True)
+class ReachQuery:
+    index: int
+    fruit_id: str
+    start_q: np.ndarray
+    goal_q: np.ndarray
+    pregrasp_position_m: np.ndarray
+
+
+def generate_queries(scene, checker, count: int, rng: np.random.Generator, max_attempts_factor: int = 6):
+    """Up to ``count`` reach queries to fruit with a verified IK goal; (queries, fruit tried)."""
+    from planning.ik import solve_ik
+
+    robot = scene.robot
+    ready = np.asarray(robot.spec.keyframes["ready"], dtype=float)
+    _, quat = checker.tcp_pose(ready)
+    approach = np.array([1.0, 0.0, 0.0])
+    queries: list[ReachQuery] = []
+    start = ready
+    tried = 0
+    fruits = list(scene.fruits)
+    while len(queries) < count and tried < max_attempts_factor * count and fruits:
+        fruit = fruits[int(rng.integers(len(fruits)))]
+        tried += 1
+        centre = fruit.position_m()
+        standoff = float(rng.uniform(*STANDOFF_M))
+        target = centre - approach * (0.5 * fruit.true_diameter_m + standoff)
+        ik = solve_ik(checker, target, quat, [start, ready], rng, checker.is_valid, random_seeds=6)
+        if not ik.ok:
+            continue
+        queries.append(ReachQuery(len(queries), fruit.id, start.copy(), ik.q, target))
+        start = ik.q
+    return queries, tried
+
+
+def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_limit_s: float, seed: int):
+    """Run the benchmark; returns (summary document, benchlog PlannerRuns list, setup text, total time)."""
+    import pybullet as p
+
+    from planning import CollisionChecker, plan, recheck_path_tcp
+    from planning.benchlog import PlannerRuns, status_index
+    from workcell.robot import disabled_collision_pairs
+    from workcell.scenario import load_scenario
+    from workcell.scene import build
+    from workcell.sim import connect
+
+    scenario = load_scenario(scenario_name)
+    started = time.perf_counter()
+    client = connect()
+    try:
+        rng = np.random.default_rng(seed)
+        scene = build(client, scenario, rng, seed=seed)
+        robot = scene.robot
+        obstacles = tuple(scene.obstacle_body_ids()) + tuple(scene.fruit_body_ids())
+        checker = CollisionChecker(client, robot, obstacles, disabled_collision_pairs(robot.spec.srdf_path),
+                                   margin_m=MARGIN_M)
+        with checker.session():
+            query_list, tried = generate_queries(scene, checker, queries, rng)
+            results = {}
+            runs = []
+            for name in planners:
+                per = []
+                bench_runs = PlannerRuns(name=name.replace("*", "star"), settings={
+                    "resolution": repr(JOINT_RESOLUTION), "margin_m": repr(MARGIN_M),
+                    "time_limit_s": repr(time_limit_s), "simplify": "fast"})
+                for q in query_list:
+                    r = plan(q.start_q, q.goal_q, checker.is_valid, robot.arm_lower, robot.arm_upper, planner=name,
+                             time_limit_s=time_limit_s, resolution=JOINT_RESOLUTION, simplify=True,
+                             seed=seed * 100003 + q.index)
+                    verified, verify_checks = False, 0
+                    if r.ok:
+                        check = recheck_path_tcp(r.path_q, checker.is_valid_exact,
+                                                 lambda qq: checker.tcp_pose(qq)[0], VERIFY_STEP_M)
+                        verified, verify_checks = check.ok, check.checks
+                    per.append((q, r, verified))
+                    bench_runs.runs.append({
+                        "time": r.planning_time_s - r.simplify_time_s, "simplification time": r.simplify_time_s,
+                        "solved": r.ok, "status": status_index(r.status),
+                        "solution length": r.raw_path_length if r.ok else None,
+                        "simplified solution length": r.path_length if r.ok else None,
+                        "solution segments": len(r.path_q) - 1 if r.ok else None,
+                        "valid segment fraction": None, "collision checks": r.validity_checks,
+                        "verified": verified, "verify checks": verify_checks, "query": q.index,
+                    })
+                results[name] = per
+                runs.append(bench_runs)
+        checker.close()
+        p.resetSimulation(physicsClientId=client)
+    finally:
+        p.disconnect(physicsClientId=client)
+    total = time.perf_counter() - started
+
+    def summary(per):
+        times = np.array([r.planning_time_s for _, r, _ in per if r.ok])
+        lengths = np.array([r.path_length for _, r, _ in per if r.ok])
+        solved = sum(1 for _, r, _ in per if r.ok)
+        failures: dict[str, int] = {}
+        for _, r, _ in per:
+            if not r.ok:
+                failures[r.failure.value] = failures.get(r.failure.value, 0) + 1
+        return {
+            "queries": len(per), "solved": solved,
+            "solved_fraction": solved / len(per) if per else float("nan"),
+            "verified": sum(1 for _, r, v in per if r.ok and v),
+            "time_s_median": float(np.median(times)) if len(times) else float("nan"),
+            "time_s_p90": float(np.percentile(times, 90)) if len(times) else float("nan"),
+            "time_s_max": float(times.max()) if len(times) else float("nan"),
+            "path_length_median": float(np.median(lengths)) if len(lengths) else float("nan"),
+            "failures": failures,
+            "runs": [{"query": q.index, "fruit_id": q.fruit_id, "ok": r.ok, "verified": v,
+                      "failure": None if r.ok else r.failure.value, "time_s": r.planning_time_s,
+                      "simplify_time_s": r.simplify_time_s, "path_length": r.path_length if r.ok else None,
+                      "validity_checks": r.validity_checks, "status": r.status} for q, r, v in per],
+        }
+
+    per_planner = {name: summary(per) for name, per in results.items()}
+    first = per_planner[planners[0]]
+    doc = {
+        "scenario": scenario.name, "seed": seed, "time_limit_s": time_limit_s,
+        "queries": first["queries"], "solved": first["solved"], "time_s_median": first["time_s_median"],
+        "time_s_p90": first["time_s_p90"], "path_length_median": first["path_length_median"],
+        "fruit_tried": tried, "planners": per_planner,
+        "settings": {"joint_resolution": JOINT_RESOLUTION, "margin_m": MARGIN_M, "verify_step_m": VERIFY_STEP_M,
+                     "standoff_m": list(STANDOFF_M)},
+        "total_time_s": total,
+    }
+    setup = (f"workcell plan-bench {scenario.name} --queries {queries} --seed {seed}: reach queries to "
+             f"pre-grasp poses 8-10 cm in front of fruit; 7-dof lift + UR5e-class arm; joint resolution "
+             f"{JOINT_RESOLUTION}, margin {MARGIN_M} m, paths re-checked at {VERIFY_STEP_M} m TCP steps")
+    return doc, runs, setup, total
+
+
+def run(args) -> int:
+    import sys
+
+    from ompl import util as _ou  # noqa: F401  (fail early if OMPL is missing)
+
+    from planning import canonical_planner_name
+    from planning.benchlog import write_log
+    from workcell.output import write_json
+
+    names = []
+    for name in args.planners:
+        canonical = canonical_planner_name(name)
+        if canonical is None:
+            from planning import planner_names
+
+            raise InputError("--planners", None, f"unknown planner {name!r}; choose from {', '.join(planner_names())}")
+        names.append(canonical)
+    doc, runs, setup, total = reach_benchmark(args.scenario, args.queries, names, args.time_limit, args.seed)
+    if args.log:
+        from importlib.metadata import version
+
+        write_log(args.log, f"reach_{doc['scenario']}", runs, seed=args.seed, time_limit_s=args.time_limit,
+                  total_time_s=total, setup=setup, ompl_version=version("ompl"))
+    for name, s in doc["planners"].items():
+        sys.stderr.write(
+            f"{name}: {s['solved']}/{s['queries']} solved ({s['verified']} verified), median "
+            f"{s['time_s_median'] * 1000:.1f} ms, p90 {s['time_s_p90'] * 1000:.1f} ms\n")
+    write_json(args.json, doc)
+    return 0
