@@ -294,6 +294,17 @@ class Hand:
                 out[where[0]][where[1]] += point[9]
         return out
 
+    def contacts_any(self) -> dict[int, dict[str, float]]:
+        """Tactile sensing: normal force (N) per finger and phalanx from anything outside the robot."""
+        out = {f: dict.fromkeys(PHALANGES, 0.0) for f in FINGERS}
+        for point in p.getContactPoints(bodyA=self.body_id, physicsClientId=self.client):
+            if point[8] >= 0.0 or point[2] == self.body_id:
+                continue
+            where = self._phalanx_of_link.get(point[3])
+            if where is not None:
+                out[where[0]][where[1]] += point[9]
+        return out
+
     def palm_contact_n(self, object_body_id: int) -> float:
         return sum(pt[9] for pt in p.getContactPoints(bodyA=self.body_id, bodyB=object_body_id,
                                                        linkIndexA=self.palm_link, physicsClientId=self.client)
