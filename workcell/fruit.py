@@ -135,26 +135,31 @@ def unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
              (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
     vertices = [np.array(v, dtype=float) / np.linalg.norm(v) for v in verts]
     for _ in range(subdivisions):
-        midpoint: dict[tuple[int, int], int] = {}
-
-        def mid(a: int, b: int, midpoint: dict[tuple[int, int], int] = midpoint) -> int:
-            key = (min(a, b), max(a, b))
-            if key not in midpoint:
-                m = vertices[a] + vertices[b]
-                vertices.append(m / np.linalg.norm(m))
-                midpoint[key] = len(vertices) - 1
-            return midpoint[key]
-
-        new_faces = []
-        for a, b, c in faces:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            new_faces += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
-        faces = new_faces
+        faces = _subdivide(vertices, faces)
     v = np.array(vertices)
     f = np.array(faces, dtype=np.int32)
     v.setflags(write=False)
     f.setflags(write=False)
     return v, f
+
+
+def _subdivide(vertices: list[np.ndarray], faces: list[tuple[int, int, int]]) -> list[tuple[int, int, int]]:
+    """Split every triangle in four, adding the edge midpoints (pushed onto the sphere) to ``vertices``."""
+    midpoint: dict[tuple[int, int], int] = {}
+
+    def mid(a: int, b: int) -> int:
+        key = (min(a, b), max(a, b))
+        if key not in midpoint:
+            m = vertices[a] + vertices[b]
+            vertices.append(m / np.linalg.norm(m))
+            midpoint[key] = len(vertices) - 1
+        return midpoint[key]
+
+    out = []
+    for a, b, c in faces:
+        ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+        out += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
+    return out
 
 
 def unit_sphere_obj_path(subdivisions: int = 3) -> str:

@@ -26,7 +26,7 @@ import pybullet as p
 from workcell.fruit import unit_sphere_obj_path
 from workcell.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
 
-SPUR_RADIUS_M = 0.005
+SPUR_RADIUS_M = 0.006
 MAX_SPUR_LENGTH_M = 0.35
 LEAF_MESH_SUBDIVISIONS = 1
 LEAVES_PER_BODY = 100  # visual shapes per leaf body

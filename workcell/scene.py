@@ -383,7 +383,7 @@ def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
         prob = seg_len / seg_len.sum()
         for k in range(int(n)):
             for _ in range(ATTEMPTS_PER_LEAF):
-                if canopy is not None and k % 2 == 0:  # half on the shell, facing the platform more often
+                if canopy is not None and k % 3 != 0:  # two thirds on the shell, facing the platform more often
                     d = rng.normal(size=3)
                     d /= np.linalg.norm(d)
                     if d[0] > 0 and rng.uniform() < 0.6:
