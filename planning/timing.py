@@ -14,6 +14,10 @@ Waypoint speeds come from the classic backward/forward pass (as in CNC junction 
 first step of TOPP on piecewise-linear paths): each waypoint's speed is capped by its corner limit,
 by what can still be braked to zero before the end, and by what can be reached from the start.
 
+Known limitation: the corner bound assumes at most one corner per control period. Segments shorter
+than the distance travelled in one ``dt`` (sub-millimetre at these speeds) can stack two corner jumps
+into one period and exceed the acceleration limit by a few per cent (found by the property test).
+
 No library fits: OMPL has no time parameterization in Python, and TOPP-RA/Ruckig interpolate
 through the waypoints (leaving the checked segments) or plan point-to-point only.
 """
