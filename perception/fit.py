@@ -86,7 +86,7 @@ def _rotation_from_vector(w: np.ndarray) -> np.ndarray:
 
 
 def fit_ellipsoid(points: np.ndarray, start: SphereFit, rotation0: np.ndarray,
-                  semi_axes0: np.ndarray, max_points: int = 400, iterations: int = 60) -> EllipsoidFit:
+                  semi_axes0: np.ndarray, max_points: int = 250, iterations: int = 40) -> EllipsoidFit:
     """Triaxial ellipsoid through the points, from a starting orientation and size (Levenberg-Marquardt).
 
     The residual is the first-order (Sampson) distance ``(rho - 1) / |grad rho|`` with

@@ -113,17 +113,22 @@ def _points_near(frame: Frame, own: Detection, centre_world: np.ndarray, setting
         y0, y1 = int(max(0, np.floor(v - half_v))), int(min(h, np.ceil(v + half_v) + 1))
     if x0 >= x1 or y0 >= y1:
         return np.zeros((0, 3))
-    window = np.isfinite(frame.depth_m[y0:y1, x0:x1])
+    # Every second pixel each way: the thinnest obstacle that matters (a 16 mm branch at 1.2 m) is still
+    # several samples wide, and this quarter of the points is what keeps free space at ~1 ms a fruit.
+    step = 2
+    window = np.isfinite(frame.depth_m[y0:y1:step, x0:x1:step])
     bx, by, bw, bh = own.bbox_px
+    own_full = np.zeros((y1 - y0, x1 - x0), dtype=bool)
     ox0, oy0, ox1, oy1 = max(bx, x0), max(by, y0), min(bx + bw, x1), min(by + bh, y1)
     if ox0 < ox1 and oy0 < oy1:
-        window[oy0 - y0:oy1 - y0, ox0 - x0:ox1 - x0] &= ~own.mask[oy0 - by:oy1 - by, ox0 - bx:ox1 - bx]
+        own_full[oy0 - y0:oy1 - y0, ox0 - x0:ox1 - x0] = own.mask[oy0 - by:oy1 - by, ox0 - bx:ox1 - bx]
+    window &= ~own_full[::step, ::step]
     if settings.ignore_leaves:
-        chroma, _ = chromaticity(frame.rgb[y0:y1, x0:x1])
+        chroma, _ = chromaticity(frame.rgb[y0:y1:step, x0:x1:step])
         leaf, _ = chromaticity(np.asarray(settings.leaf_colour_rgb, dtype=np.float32))
         window &= np.linalg.norm(chroma - leaf, axis=-1) > settings.leaf_tolerance
     rows, cols = np.nonzero(window)
-    pts = back_project(frame.depth_m, k, rows + y0, cols + x0)
+    pts = back_project(frame.depth_m, k, rows * step + y0, cols * step + x0)
     pts = transform(frame.world_from_camera, pts)
     near = ((pts - centre_world) ** 2).sum(axis=1) <= reach_m**2
     return pts[near]
