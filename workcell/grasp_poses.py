@@ -1,0 +1,94 @@
+"""TCP poses for a pick: pre-grasp, grasp and retreat along an approach direction, and the drop pose.
+
+The TCP's z axis is the approach direction (out of the palm, into the fruit). The thumb (finger 3) sits
+on the palm's -x side, so the TCP x axis is turned as close to world "up" as the approach allows: the
+thumb comes under the fruit and carries its weight, and the two track fingers close from above.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+WORLD_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class TcpPose:
+    """A desired TCP pose in the world: position (m) and quaternion (x, y, z, w)."""
+
+    position_m: np.ndarray
+    quaternion_xyzw: np.ndarray
+
+    def rotation(self) -> np.ndarray:
+        return np.array(p.getMatrixFromQuaternion(self.quaternion_xyzw.tolist())).reshape(3, 3)
+
+
+def world_from_tcp_rotation(approach_world: np.ndarray, up_hint: np.ndarray = WORLD_UP) -> np.ndarray:
+    """Rotation whose z is ``approach_world`` and whose x is as close to ``up_hint`` as possible."""
+    z = np.asarray(approach_world, dtype=float)
+    z = z / np.linalg.norm(z)
+    x = up_hint - np.dot(up_hint, z) * z
+    if np.linalg.norm(x) < 1e-6:  # approaching straight up or down: any x across the approach
+        x = np.array([1.0, 0.0, 0.0]) - z[0] * z
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    return np.column_stack([x, y, z])
+
+
+def quaternion_from_rotation(rotation: np.ndarray) -> np.ndarray:
+    """Unit quaternion (x, y, z, w) of a rotation matrix (Shepperd's method, numerically safe)."""
+    m = rotation
+    trace = m[0, 0] + m[1, 1] + m[2, 2]
+    if trace > 0:
+        s = 2.0 * np.sqrt(trace + 1.0)
+        q = [(m[2, 1] - m[1, 2]) / s, (m[0, 2] - m[2, 0]) / s, (m[1, 0] - m[0, 1]) / s, 0.25 * s]
+    elif m[0, 0] > m[1, 1] and m[0, 0] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[0, 0] - m[1, 1] - m[2, 2])
+        q = [0.25 * s, (m[0, 1] + m[1, 0]) / s, (m[0, 2] + m[2, 0]) / s, (m[2, 1] - m[1, 2]) / s]
+    elif m[1, 1] > m[2, 2]:
+        s = 2.0 * np.sqrt(1.0 + m[1, 1] - m[0, 0] - m[2, 2])
+        q = [(m[0, 1] + m[1, 0]) / s, 0.25 * s, (m[1, 2] + m[2, 1]) / s, (m[0, 2] - m[2, 0]) / s]
+    else:
+        s = 2.0 * np.sqrt(1.0 + m[2, 2] - m[0, 0] - m[1, 1])
+        q = [(m[0, 2] + m[2, 0]) / s, (m[1, 2] + m[2, 1]) / s, 0.25 * s, (m[1, 0] - m[0, 1]) / s]
+    q = np.asarray(q, dtype=float)
+    return q / np.linalg.norm(q)
+
+
+@dataclass(frozen=True)
+class ApproachPoses:
+    """The poses of one pick along one approach direction."""
+
+    name: str
+    approach_world: np.ndarray
+    """Unit vector along which the hand moves into the fruit (the TCP z axis)."""
+    pre_grasp: TcpPose
+    grasp: TcpPose
+
+
+def approach_poses(name: str, centre_world_m: np.ndarray, from_direction_world: np.ndarray,
+                   standoff_m: float, grasp_depth_m: float = 0.0) -> ApproachPoses:
+    """Poses for coming at a fruit centred at ``centre_world_m`` from ``from_direction_world``.
+
+    ``from_direction_world`` points from the fruit toward where the hand comes from (perception's
+    convention); the pre-grasp TCP stands ``standoff_m`` out along it; at the grasp the TCP is at the
+    fruit centre pushed ``grasp_depth_m`` further in (so the palm meets the fruit).
+    """
+    d = np.asarray(from_direction_world, dtype=float)
+    d = d / np.linalg.norm(d)
+    approach = -d
+    rotation = world_from_tcp_rotation(approach)
+    quat = quaternion_from_rotation(rotation)
+    centre = np.asarray(centre_world_m, dtype=float)
+    pre = TcpPose(centre + d * standoff_m, quat)
+    grasp = TcpPose(centre + approach * grasp_depth_m, quat)
+    return ApproachPoses(name, approach, pre, grasp)
+
+
+def drop_pose(point_world_m: np.ndarray) -> TcpPose:
+    """The hand over a bin, palm facing down (approach = world -z), thumb toward world +x."""
+    rotation = world_from_tcp_rotation(np.array([0.0, 0.0, -1.0]), up_hint=np.array([-1.0, 0.0, 0.0]))
+    return TcpPose(np.asarray(point_world_m, dtype=float), quaternion_from_rotation(rotation))

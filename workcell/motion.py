@@ -1,0 +1,99 @@
+"""Executing joint trajectories on the simulated arm: the arm's joint servos track ``q(t)``, ``qd(t)``.
+
+The trajectory comes from :func:`planning.timing.time_parameterize`, sampled at the physics time step.
+Every step sets the seven arm servos (position + velocity feed-forward, the published torque limits)
+and steps the simulation, so the hand, the stems and the video all see the motion. The TCP error
+against the kinematic TCP of the commanded ``q`` is measured along the way.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import pybullet as p
+
+from planning.results import Trajectory
+from workcell.robot import Robot
+from workcell.sim import Simulation
+
+log = logging.getLogger(__name__)
+
+POSITION_GAIN = 0.4
+VELOCITY_GAIN = 1.0
+SETTLE_TOLERANCE_RAD = 0.003
+
+
+@dataclass(frozen=True)
+class TrackResult:
+    """How an executed trajectory went."""
+
+    completed: bool
+    """False when ``abort_if`` stopped it early."""
+    duration_s: float
+    """Simulated time spent, settling included."""
+    max_tcp_error_m: float
+    """Largest distance between the TCP and where the commanded q puts it (sampled every 10 steps)."""
+    final_joint_error_rad: float
+
+
+def command(robot: Robot, q: np.ndarray, qd: np.ndarray) -> None:
+    p.setJointMotorControlArray(
+        robot.body_id, robot.arm_joint_indices, p.POSITION_CONTROL,
+        targetPositions=q.tolist(), targetVelocities=qd.tolist(), forces=robot.arm_effort_limit.tolist(),
+        positionGains=[POSITION_GAIN] * len(q), velocityGains=[VELOCITY_GAIN] * len(q),
+        physicsClientId=robot.client,
+    )
+
+
+def flange_from_tcp(robot: Robot) -> np.ndarray:
+    """The fixed transform from the flange to the TCP, read off the loaded body."""
+    return np.linalg.inv(robot.world_from_link(robot.spec.flange_link)) @ robot.world_from_link(robot.spec.tcp_link)
+
+
+def _tcp_of(robot: Robot, q: np.ndarray, tcp_in_flange: np.ndarray) -> np.ndarray:
+    """Where the commanded ``q`` puts the TCP, from the published DH model (no teleport)."""
+    return (robot.world_from_base() @ robot.dh_fk(q) @ tcp_in_flange)[:3, 3]
+
+
+def follow(robot: Robot, sim: Simulation, trajectory: Trajectory, *, settle_s: float = 0.3,
+           abort_if: Callable[[], bool] | None = None, measure_every: int = 10) -> TrackResult:
+    """Drive the arm along ``trajectory`` (sampled at ``sim.time_step_s``) and let it settle at the end."""
+    t0 = sim.sim_time_s
+    times, qs, qds = trajectory.times_s, trajectory.q, trajectory.qd
+    dt = sim.time_step_s
+    n = max(1, int(np.ceil(trajectory.duration_s / dt)))
+    max_err = 0.0
+    tcp_in_flange = flange_from_tcp(robot)
+    for k in range(1, n + 1):
+        t = min(k * dt, trajectory.duration_s)
+        i = int(np.searchsorted(times, t, side="left"))
+        i = min(i, len(times) - 1)
+        command(robot, qs[i], qds[i])
+        sim.step()
+        if k % measure_every == 0:
+            max_err = max(max_err, float(np.linalg.norm(robot.tcp_pose().position_m - _tcp_of(robot, qs[i], tcp_in_flange))))
+        if abort_if is not None and abort_if():
+            return TrackResult(False, sim.sim_time_s - t0, max_err, _joint_error(robot, qs[i]))
+    goal = qs[-1]
+    zero = np.zeros_like(goal)
+    for _ in range(max(1, int(settle_s / dt))):
+        command(robot, goal, zero)
+        sim.step()
+        if _joint_error(robot, goal) < SETTLE_TOLERANCE_RAD and np.max(np.abs(robot.arm_qd())) < 0.02:
+            break
+    max_err = max(max_err, float(np.linalg.norm(robot.tcp_pose().position_m - _tcp_of(robot, goal, tcp_in_flange))))
+    return TrackResult(True, sim.sim_time_s - t0, max_err, _joint_error(robot, goal))
+
+
+def hold(robot: Robot, sim: Simulation, duration_s: float) -> None:
+    """Keep the arm where it is commanded to be for ``duration_s``."""
+    q = robot.arm_q()
+    command(robot, q, np.zeros_like(q))
+    sim.run_for(duration_s)
+
+
+def _joint_error(robot: Robot, q: np.ndarray) -> float:
+    return float(np.max(np.abs(robot.arm_q() - q)))

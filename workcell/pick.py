@@ -1,0 +1,157 @@
+"""One pick attempt, step by step: reach, look closer, preshape, approach, close, detach, weigh, place.
+
+Each step either succeeds or returns a named failure; nothing here raises for something that can go
+wrong in an orchard (no IK, planner timeout, empty grasp, fruit slipping out). The robot decides from
+what it can sense: joint states, finger contacts (tactile), the wrist force-torque sensor and its
+cameras. Simulator truth is only read by the caller, to score the outcome.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+import pybullet as p
+
+from planning.ik import solve_ik
+from planning.ompl_planner import plan
+from planning.pybullet_checker import CollisionChecker, TargetAllowance
+from planning.timing import time_parameterize
+from workcell.grasp_poses import ApproachPoses, TcpPose, approach_poses
+from workcell.motion import TrackResult, follow
+from workcell.robot import Robot, disabled_collision_pairs
+from workcell.sim import Simulation
+
+log = logging.getLogger(__name__)
+
+PALM_TO_TCP_M = 0.05
+"""The TCP stands this far in front of the palm face (urdf/generate.py TCP_OFFSET_M)."""
+OPEN_HAND_REACH_M = 0.085
+"""How far the open, splayed fingers reach in front of the TCP plus a margin: the pre-grasp standoff."""
+TWIST_RAD = np.pi / 2
+"""Apple detachment: the wrist turns this much while pulling back (pull-and-twist, as pickers do)."""
+PULL_BACK_M = 0.10
+
+
+@dataclass
+class StageClock:
+    """Wall time spent per stage (perception, strategy, planning, execution) over an episode."""
+
+    seconds: dict[str, float] = field(default_factory=lambda: dict.fromkeys(
+        ("perception", "strategy", "planning", "execution"), 0.0))
+
+    def timed(self, stage: str):
+        clock = self
+
+        class _Timer:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *exc):
+                clock.seconds[stage] += time.perf_counter() - self.t0
+        return _Timer()
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    ok: bool
+    reason: str = ""
+    track: TrackResult | None = None
+
+
+class Mover:
+    """Plans and executes arm motions on one robot, with the scenario's planner options."""
+
+    def __init__(self, robot: Robot, sim: Simulation, obstacle_ids: Callable[[], tuple[int, ...]],
+                 planner_config, rng: np.random.Generator, clock: StageClock) -> None:
+        self.robot = robot
+        self.sim = sim
+        self.obstacle_ids = obstacle_ids
+        self.cfg = planner_config
+        self.rng = rng
+        self.clock = clock
+        self.disabled_pairs = disabled_collision_pairs(robot.spec.srdf_path)
+        self._lever_arms: np.ndarray | None = None
+        self.velocity_limit = robot.arm_velocity_limit * planner_config.max_joint_velocity_scale
+        self.acceleration_limit = np.full(len(robot.arm_joint_indices), planner_config.max_acceleration_rad_s2)
+        self.acceleration_limit[0] = min(self.acceleration_limit[0], 1.5)  # the lift carriage: m/s^2
+        self.tracking_errors_m: list[float] = []
+
+    def checker(self, allowed: tuple[int, ...] = (), target: TargetAllowance | None = None,
+                margin_m: float = 0.01) -> CollisionChecker:
+        """A collision checker for the world as it is now (the hand's current shape is copied)."""
+        return CollisionChecker(self.sim.client, self.robot, self.obstacle_ids(), self.disabled_pairs,
+                                allowed, margin_m=margin_m, target=target)
+
+    def lever_arms(self, checker: CollisionChecker) -> np.ndarray:
+        if self._lever_arms is None:
+            self._lever_arms = checker.lever_arms_m()
+        return self._lever_arms
+
+    def ik(self, checker: CollisionChecker, pose: TcpPose, seeds: list[np.ndarray]):
+        with self.clock.timed("planning"), checker.session():
+            return solve_ik(checker, pose.position_m, pose.quaternion_xyzw, seeds, self.rng, checker.is_valid,
+                            random_seeds=8, stop_after=2)
+
+    def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray) -> MoveResult:
+        start = self.robot.arm_q()
+        with self.clock.timed("planning"), checker.session():
+            arms = self.lever_arms(checker)
+            resolution = _joint_resolution(self.cfg.validity_resolution_m, arms)
+            result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
+                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, resolution=resolution,
+                          simplify=self.cfg.simplify, seed=int(self.rng.integers(2**31 - 1)), lever_arms_m=arms)
+        if not result.ok:
+            return MoveResult(False, f"plan:{result.failure.value}: {result.reason}")
+        return self.execute(result.path_q)
+
+    def execute(self, path_q: np.ndarray, *, abort_if: Callable[[], bool] | None = None,
+                velocity_scale: float = 1.0) -> MoveResult:
+        traj = time_parameterize(path_q, self.velocity_limit * velocity_scale, self.acceleration_limit,
+                                 self.sim.time_step_s)
+        with self.clock.timed("execution"):
+            track = follow(self.robot, self.sim, traj, abort_if=abort_if)
+        self.tracking_errors_m.append(track.max_tcp_error_m)
+        return MoveResult(track.completed, "" if track.completed else "aborted", track)
+
+    def straight(self, checker: CollisionChecker, start_q: np.ndarray, pose: TcpPose, *,
+                 steps: int = 6, velocity_scale: float = 0.5, check: bool = True) -> tuple[np.ndarray | None, str]:
+        """Joint waypoints for a short straight TCP move from ``start_q`` to ``pose`` (IK seeded along it)."""
+        with self.clock.timed("planning"), checker.session():
+            p0, q0 = checker.tcp_pose(start_q)
+            waypoints = [np.asarray(start_q, dtype=float)]
+            for k in range(1, steps + 1):
+                s = k / steps
+                position = (1 - s) * p0 + s * pose.position_m
+                quat = np.asarray(p.getQuaternionSlerp(q0.tolist(), pose.quaternion_xyzw.tolist(), s))
+                res = solve_ik(checker, position, quat, [waypoints[-1]], self.rng,
+                               checker.is_valid if check else (lambda q: True), random_seeds=0, stop_after=1)
+                if not res.ok:
+                    return None, f"cartesian: {res.reason}"
+                if np.max(np.abs(res.q - waypoints[-1])[1:]) > 0.5:
+                    return None, "cartesian: the arm would flip between waypoints"
+                waypoints.append(res.q)
+        return np.stack(waypoints), ""
+
+
+def _joint_resolution(tcp_step_m: float, lever_arms_m: np.ndarray) -> float:
+    return float(tcp_step_m / max(1e-6, float(np.max(lever_arms_m))))
+
+
+def candidate_approaches(centre_m: np.ndarray, radius_m: float, free_directions) -> list[ApproachPoses]:
+    """Approach poses for every free direction perception found, the most open first."""
+    free = sorted((d for d in free_directions if d.free), key=lambda d: -d.clearance_m)
+    standoff = radius_m + OPEN_HAND_REACH_M
+    depth = -(PALM_TO_TCP_M - radius_m - 0.004)  # TCP short of the centre so the palm just meets the fruit
+    return [approach_poses(d.name, centre_m, np.asarray(d.direction_world), standoff, depth) for d in free]
+
+
+def wrist_reading_n(robot: Robot, joint_index: int) -> np.ndarray:
+    """The wrist force-torque sensor's force, rotated into the world frame (N)."""
+    reaction = p.getJointState(robot.body_id, joint_index, physicsClientId=robot.client)[2]
+    child_rot = np.array(p.getMatrixFromQuaternion(
+        robot.link_pose("palm").quaternion_xyzw.tolist())).reshape(3, 3)
+    return child_rot @ np.asarray(reaction[:3])
