@@ -376,8 +376,28 @@ class CameraConfig:
     """Point the optical axis passes through (world); platform camera only."""
     up_m: Vec3 = (0.0, 0.0, 1.0)
     """World direction that appears up in the image."""
+    stack_heights_m: tuple[float, ...] | None = None
+    """Platform camera only: identical cameras on a vertical mast at these heights (m above ground),
+    each tilted like the one given by ``position_m`` -> ``look_at_m``; the survey captures every one.
+    A fruiting wall is 3 m tall and a camera 0.4-1.2 m from the fruit sees only about 1 m of it."""
+
+    def poses(self) -> list[tuple[Vec3, Vec3]]:
+        """(position_m, look_at_m) of every camera of this entry (one, or one per stack height)."""
+        if self.position_m is None or self.look_at_m is None:
+            return []
+        if not self.stack_heights_m:
+            return [(self.position_m, self.look_at_m)]
+        dz = self.look_at_m[2] - self.position_m[2]
+        return [((self.position_m[0], self.position_m[1], h), (self.look_at_m[0], self.look_at_m[1], h + dz))
+                for h in self.stack_heights_m]
 
     def _validate(self, ctx: _Context) -> None:
+        if self.stack_heights_m is not None:
+            if self.position_m is None:
+                ctx.fail("stack_heights_m needs position_m and look_at_m", "stack_heights_m")
+            for i, h in enumerate(self.stack_heights_m):
+                if h <= 0.0:
+                    ctx.child("stack_heights_m").fail(f"{h:g} must be above the ground (> 0)", i)
         if self.near_m >= self.far_m:
             ctx.fail(f"near_m {self.near_m:g} is not below far_m {self.far_m:g}", "near_m")
         if (self.position_m is None) != (self.look_at_m is None):
