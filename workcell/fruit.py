@@ -36,9 +36,18 @@ tens of milliseconds, not under a single-step impulse spike of the contact solve
 STEM_SWING_LIMIT_RAD = 1.2
 """Largest swing of the stem from the vertical at its attachment (about x and about y)."""
 STEM_FRICTION_NM = 0.002
-"""Dry friction of the swing joints: damps the sway so that an undisturbed fruit comes to rest."""
+"""Dry friction of the swing joints: lets a fruit disturbed by a little come fully to rest."""
+SWAY_DAMPING_RATIO = 0.15
+"""Viscous damping of the swing as a fraction of critical: a pushed fruit sways a few times, then
+settles within about 3 s (stem and branch are lossy; an undamped pendulum would swing for minutes)."""
+MAX_COORDINATE_VELOCITY = 1.0e3
+"""Bullet clamps each multibody velocity coordinate (default 100 rad/s) inside the solver too; a light
+fruit's spin would hit that within one step under a breaking twist and cap the stem's reaction torque
+well below the threshold. Raised so the constraint can always carry the full load."""
+DETACHED_STEM_LOCK_NM = 5.0
+"""Torque the swing joints hold once the stem is off (the stub of stem stays with the fruit)."""
 KNUCKLE_MASS_KG = 1.0e-3
-KNUCKLE_INERTIA_KG_M2 = 1.0e-8
+KNUCKLE_INERTIA_KG_M2 = 1.0e-6
 STEM_RADIUS_M = 0.0015
 STEM_COLOUR_RGBA = (0.35, 0.30, 0.12, 1.0)
 
@@ -295,12 +304,17 @@ def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, ya
     a, b, c = semi
     m = traits.mass_kg
     inertia = (m / 5 * (b * b + c * c), m / 5 * (a * a + c * c), m / 5 * (a * a + b * b))
-    p.changeDynamics(body, -1, localInertiaDiagonal=inertia, lateralFriction=0.8, rollingFriction=1e-4,
-                     spinningFriction=1e-4, restitution=0.1,
+    p.changeDynamics(body, -1, localInertiaDiagonal=inertia, lateralFriction=0.8, rollingFriction=2e-3,
+                     spinningFriction=2e-3, restitution=0.1, maxJointVelocity=MAX_COORDINATE_VELOCITY,
                      activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING, physicsClientId=client)
+    # Pendulum about the attachment: I = m L^2 + I_cm, natural frequency sqrt(m g L / I).
+    length = top_m
+    pendulum_inertia = m * length * length + max(inertia[0], inertia[1])
+    omega = math.sqrt(m * 9.81 * length / pendulum_inertia)
+    damping = 2.0 * SWAY_DAMPING_RATIO * pendulum_inertia * omega
     for joint in (0, 1):
         # Links without a collision shape get zero inertia, which would lock the swing joints.
-        p.changeDynamics(body, joint, localInertiaDiagonal=(KNUCKLE_INERTIA_KG_M2,) * 3,
+        p.changeDynamics(body, joint, localInertiaDiagonal=(KNUCKLE_INERTIA_KG_M2,) * 3, jointDamping=damping,
                          jointLowerLimit=-STEM_SWING_LIMIT_RAD, jointUpperLimit=STEM_SWING_LIMIT_RAD,
                          physicsClientId=client)
         p.setJointMotorControl2(body, joint, p.VELOCITY_CONTROL, targetVelocity=0.0, force=STEM_FRICTION_NM,
@@ -403,6 +417,9 @@ class StemMonitor:
     def _detach(self, fruit: Fruit, sim_time_s: float, cause: str, force_n: float, torque_nm: float) -> DetachEvent:
         p.removeConstraint(fruit.stem, physicsClientId=self.client)
         fruit.stem = None
+        for joint in (0, 1):  # the picked fruit carries its stem rigidly: no free-flailing knuckles
+            p.setJointMotorControl2(fruit.body_id, joint, p.VELOCITY_CONTROL, targetVelocity=0.0,
+                                    force=DETACHED_STEM_LOCK_NM, physicsClientId=self.client)
         fruit.detach_cause = cause
         fruit.wake()
         event = DetachEvent(fruit.id, sim_time_s, cause, float(force_n), float(torque_nm))
