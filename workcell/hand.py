@@ -80,20 +80,27 @@ FINGER_POSITIONS_DEG: dict[int, tuple[float, float]] = {
 class TendonModel:
     """Parameters of one finger's tendon drive (the same for all three fingers)."""
 
-    moment_arm_m: tuple[float, float, float] = (0.010, 0.008, 0.006)
-    """Pulley radius at the proximal, middle and distal joint."""
-    preload_nm: tuple[float, float, float] = (0.0, 0.05, 0.10)
+    moment_arm_m: tuple[float, float, float] = (0.010, 0.005, 0.0025)
+    """Pulley radius at the proximal, middle and distal joint. Falling toward the tip so that, with all
+    three phalanges touching, the proximal still presses (a finger whose outer pulleys are as large as
+    the inner one lifts its proximal phalanx off the object: the ejection effect of underactuated fingers)."""
+    preload_nm: tuple[float, float, float] = (0.0, 0.03, 0.02)
     """Return-spring preload: the middle and distal joints wait until the tension overcomes it."""
-    spring_nm_per_rad: tuple[float, float, float] = (0.02, 0.02, 0.02)
+    spring_nm_per_rad: tuple[float, float, float] = (0.02, 0.01, 0.01)
     """Return-spring stiffness (weak against the grip torques, so it costs little grip force)."""
-    winding_speed_m_s: float = 0.025
+    winding_speed_m_s: float = 0.03
     """The motor's speed loop: the tendon is wound at this speed while the tension is below the cap."""
     tension_gain_n_per_m: float = 30000.0
-    """Speed-loop integral gain: tension rises by this much per metre of tendon lag (stalled: ~750 N/s)."""
+    """Speed-loop integral gain: tension rises by this much per metre of tendon lag (stalled: ~900 N/s)."""
     joint_speed_limit_rad_s: float = 6.0
     """No joint closes faster than this."""
-    reference_lever_m: float = 0.11
-    """Grip force ``F`` means tension ``F * lever / r_1``: the tip force of a straight finger."""
+    reference_lever_m: float = 0.03
+    """Grip force ``F`` means tension ``F * lever / r_1``: the force of a finger pressing with its
+    proximal phalanx alone, at 30 mm from the joint (about the middle of the proximal pad)."""
+    settle_speed_rad_s: float = 0.05
+    """``close`` has settled once every active joint turns slower than this ..."""
+    settle_steps: int = 12
+    """... for this many consecutive physics steps (50 ms at 240 Hz) with every tendon at its cap."""
 
 
 class PhalanxContact(NamedTuple):
@@ -122,18 +129,26 @@ PAD_ROLLING_FRICTION = 0.0001
 PALM_LATERAL_FRICTION = 0.8
 STOP_APPROACH_GAIN_1_S = 60.0  # speed target = gain * distance to the stop, capped by the speed limit
 STOP_BAND_RAD = math.radians(0.5)
+JOINT_ARMATURE_KG_M2 = 1e-4
 
 
 class _FingerDrive:
     """The state of one finger's actuator between physics steps."""
 
-    __slots__ = ("arms", "tension_n", "tension_cap_n", "closing")
+    __slots__ = ("arms", "tension_n", "tension_cap_n", "closing", "held_q_rad")
 
     def __init__(self) -> None:
         self.arms = (0.0, 0.0, 0.0)
         self.tension_n = 0.0
         self.tension_cap_n = 0.0
         self.closing = False
+        self.held_q_rad: list[float | None] = [None, None, None]
+        """Per joint: the angle it may not open beyond (the self-locking drive), or None while free."""
+
+    def release(self) -> None:
+        self.closing = False
+        self.tension_n = 0.0
+        self.held_q_rad = [None, None, None]
 
 
 class Hand:
@@ -169,6 +184,14 @@ class Hand:
         self._set_contact_parameters()
         for j in self.finger_joint_indices:  # switch pybullet's default joint motors off
             p.setJointMotorControl2(body_id, j, p.VELOCITY_CONTROL, force=0.0, physicsClientId=client)
+            # the mechanical stops: pybullet's joint-limit constraint, as strong as the joint is rated
+            p.changeDynamics(body_id, j, jointLowerLimit=self.lower_rad[j], jointUpperLimit=self.upper_rad[j],
+                             jointLimitForce=self._stop_torque_nm[j], physicsClientId=client)
+            # reflected drive inertia ("armature", as MuJoCo calls it): the tendon, pulleys and the motor
+            # rotor seen at the joint; without it the 15-40 g phalanges ring in the solver at 240 Hz
+            inertia = p.getDynamicsInfo(body_id, j, physicsClientId=client)[2]
+            p.changeDynamics(body_id, j, localInertiaDiagonal=[i + JOINT_ARMATURE_KG_M2 for i in inertia],
+                             physicsClientId=client)
         self._command_open()
         if sim is not None:
             self._attach(sim)
@@ -221,8 +244,7 @@ class Hand:
         self._attach(sim)
         self.configuration = spec.number
         for drive in self._drives.values():
-            drive.closing = False
-            drive.tension_n = 0.0
+            drive.release()
         self._command_open()
         targets = self.spread_targets_rad(configuration)
         for f, target in targets.items():
@@ -236,7 +258,14 @@ class Hand:
         return sim.run_for(timeout_s, until=in_place)
 
     def close(self, force_n: float, sim: Simulation, timeout_s: float = 1.0) -> GraspState:
-        """Wind the active fingers' tendons up to grip ``force_n`` and wait until the fingers rest."""
+        """Wind the active fingers' tendons up to grip ``force_n``, wait until the fingers rest, then hold.
+
+        Settled means: every active finger's tendon is at its cap (the motor has stalled on the object)
+        and no finger joint has turned faster than ``settle_speed_rad_s`` for ``settle_steps`` steps.
+        From then on (and after a timeout too) each joint is held where it stopped against opening, as
+        the self-locking worm drives of the BH8 and the Robotiq 3F hold a grasp without power; the
+        tendon keeps squeezing with the capped tension.
+        """
         force_n = float(force_n)
         if not (math.isfinite(force_n) and 0.0 < force_n <= self._max_grip_force_n):
             raise ValueError(f"grip force must be in (0, {self._max_grip_force_n}] N, got {force_n}")
@@ -244,21 +273,32 @@ class Hand:
             raise RuntimeError("preshape a configuration before closing the hand")
         self._attach(sim)
         spec = CONFIGURATIONS[self.configuration]
-        arms = self.tendon.moment_arm_m if spec.mode != PINCH else (self.tendon.moment_arm_m[0], 0.0, 0.0)
-        tension_cap = force_n * self.tendon.reference_lever_m / self.tendon.moment_arm_m[0]
+        model = self.tendon
+        arms = _routing(spec.mode, model.moment_arm_m)
+        tension_cap = force_n * model.reference_lever_m / model.moment_arm_m[0]
         for f, drive in self._drives.items():
+            drive.release()
             drive.closing = f in spec.active_fingers
             drive.arms = arms
             drive.tension_cap_n = tension_cap if drive.closing else 0.0
+            if drive.closing and spec.mode == PULL:  # the hook: the proximal stays where the preshape put it
+                drive.held_q_rad[0] = self._q(self._joints[f][0])
+        active = [j for f in spec.active_fingers for j in self._joints[f]]
         start = sim.sim_time_s
+        quiet_steps = [0]
 
         def settled() -> bool:
-            if any(d.closing and d.tension_n < 0.99 * d.tension_cap_n for d in self._drives.values()):
-                return False
-            states = p.getJointStates(self.body_id, self.finger_joint_indices, physicsClientId=self.client)
-            return max(abs(s[1]) for s in states) < 0.02
+            states = p.getJointStates(self.body_id, active, physicsClientId=self.client)
+            slow = max(abs(s[1]) for s in states) < model.settle_speed_rad_s
+            stalled = all(d.tension_n >= 0.98 * d.tension_cap_n for d in self._drives.values() if d.closing)
+            quiet_steps[0] = quiet_steps[0] + 1 if slow and stalled else 0
+            return quiet_steps[0] >= model.settle_steps
 
         done = sim.run_for(timeout_s, until=settled)
+        for f in spec.active_fingers:
+            drive = self._drives[f]
+            drive.held_q_rad = [self._q(j) if held is None else held
+                                for j, held in zip(self._joints[f], drive.held_q_rad, strict=True)]
         return GraspState(
             configuration=spec.number,
             settled=done,
@@ -271,8 +311,7 @@ class Hand:
         """Release the tendons and drive the fingers back to their open pose."""
         self._attach(sim)
         for drive in self._drives.values():
-            drive.closing = False
-            drive.tension_n = 0.0
+            drive.release()
         self._command_open()
         return sim.run_for(timeout_s, until=self._fingers_open)
 
@@ -359,17 +398,44 @@ class Hand:
                 q = state[0]
                 tau = (drive.arms[k] * drive.tension_n - model.preload_nm[k]
                        - model.spring_nm_per_rad[k] * (q - self.lower_rad[j]))
+                held = drive.held_q_rad[k]
+                if held is not None:
+                    drive.held_q_rad[k] = held = max(held, min(q, self.upper_rad[j]))  # a ratchet
                 # Toward a stop the speed target falls to zero at the stop, and a joint resting on its
                 # stop is held there with the stop's rated torque: pybullet's soft joint limits alone give
-                # way when a 1.6 N m proximal torque acts on a chain of 20 g phalanges.
-                stop = self.upper_rad[j] if tau > 0 else self.lower_rad[j]
+                # way when a 1.6 N m proximal torque acts on a chain of 20 g phalanges. A held joint treats
+                # its held angle as the stop against opening.
+                if tau > 0:
+                    stop, gap = self.upper_rad[j], self.upper_rad[j] - q
+                else:
+                    stop = self.lower_rad[j] if held is None else held
+                    gap = q - stop
+                if held is not None and q < held:
+                    stop, gap = held, q - held
+                    tau = max(tau, 0.0)
                 speed = float(np.clip((stop - q) * STOP_APPROACH_GAIN_1_S, -model.joint_speed_limit_rad_s,
                                       model.joint_speed_limit_rad_s))
-                on_stop = (stop - q if tau > 0 else q - stop) < STOP_BAND_RAD  # at, or pushed past, the stop
+                if tau > 0 and gap >= STOP_BAND_RAD and (held is None or q >= held):
+                    speed = float(min(speed, model.joint_speed_limit_rad_s))
+                # past the stop (or the held angle) the holding torque grows with the overshoot, up to the
+                # rated torque: a stiff but smooth stop (a step to the rated torque rings the light chain)
+                overshoot = max(0.0, -gap)
+                hold = self._stop_torque_nm[j] * min(1.0, overshoot / STOP_BAND_RAD)
                 velocities.append(speed)
-                forces.append(max(abs(tau), self._stop_torque_nm[j]) if on_stop else abs(tau))
+                forces.append(abs(tau) + hold)
             p.setJointMotorControlArray(self.body_id, joints, p.VELOCITY_CONTROL, targetVelocities=velocities,
                                         forces=forces, physicsClientId=self.client)
+
+
+def _routing(mode: str, moment_arm_m: tuple[float, float, float]) -> tuple[float, float, float]:
+    """The tendon's moment arms in a mode: pinch bypasses the middle and distal pulleys (they stay on
+    their straight stops, the tips meet as rigid levers); pull bypasses the proximal (held where the
+    preshape left it) so the middle and distal curl into a hook; envelop uses all three."""
+    if mode == PINCH:
+        return (moment_arm_m[0], 0.0, 0.0)
+    if mode == PULL:
+        return (0.0, moment_arm_m[1], moment_arm_m[2])
+    return moment_arm_m
 
 
 def _spec(configuration: int) -> ConfigurationSpec:
