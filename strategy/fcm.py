@@ -4,9 +4,10 @@ Each attribute gets three clusters fitted with scikit-fuzzy's ``cmeans`` (fuzzif
 object space of :mod:`strategy.object_space`, on features chosen so that distances mean something:
 
 - a1 shape: the Zingg (1935) ratios of the sorted box extents a >= b >= c: (b/a, c/b), both in (0, 1].
-  Rods have a small b/a, discs a small c/b, spheres and cubes both near 1. Centres are named so the
-  class numbers mean what the paper says: 0 slender = the centre with the smallest b/a; 2 flat = of the
-  other two, the one with the smallest c/b; 1 medium = the remaining one.
+  Rods have a small b/a, discs a small c/b, spheres and cubes both near 1. The centres are named by
+  shape: slender = the centre with the smallest b/a; flat = of the other two, the one with the smallest
+  c/b; compact = the remaining one. Which shape gets which class number is the model's ``a1_order``
+  (:mod:`strategy.a1_order`; default ``"table"``: 0 compact, 1 flat, 2 slender).
 - a2 weight and a3 volume: log10 of kg and m^3. Everyday objects span four decades (a 0.4 g pill to an
   8 kg melon); on a linear scale two of three clusters would go to a handful of heavy objects. Centres
   sorted descending: 0 heavy / large, 1 medium, 2 light / small.
@@ -22,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import skfuzzy
+
+from strategy.a1_order import DEFAULT_A1_ORDER, class_names
 
 FUZZIFIER = 2.0
 N_CLASSES = 3
@@ -55,13 +58,14 @@ def fit_centres(features: np.ndarray, rng: np.random.Generator, m: float = FUZZI
     return np.asarray(centres), float(fpc)
 
 
-def order_shape_centres(centres: np.ndarray) -> np.ndarray:
-    """Reorder (3, 2) Zingg centres as (slender, medium, flat)."""
+def order_shape_centres(centres: np.ndarray, a1_order: str = DEFAULT_A1_ORDER) -> np.ndarray:
+    """Reorder (3, 2) Zingg centres into a1 class order (see :mod:`strategy.a1_order`)."""
     slender = int(np.argmin(centres[:, 0]))
     rest = [i for i in range(3) if i != slender]
     flat = min(rest, key=lambda i: centres[i, 1])
-    medium = next(i for i in rest if i != flat)
-    return centres[[slender, medium, flat]]
+    compact = next(i for i in rest if i != flat)
+    index = {"slender": slender, "flat": flat, "compact": compact}
+    return centres[[index[name] for name in class_names(a1_order)]]
 
 
 def order_descending(centres: np.ndarray) -> np.ndarray:
@@ -74,11 +78,14 @@ class Discretizer:
     """Fitted centres of a1, a2, a3 in class order, and the partition coefficients of the fits."""
 
     shape_centres: np.ndarray
+    """(3, 2) Zingg centres of a1 = 0, 1, 2, in the order ``a1_order`` names them."""
     weight_centres: np.ndarray
     volume_centres: np.ndarray
     partition_coefficients: dict[str, float]
+    a1_order: str = DEFAULT_A1_ORDER
 
     def __post_init__(self) -> None:
+        class_names(self.a1_order)  # ValueError for an unknown reading
         for name, cols in (("shape_centres", 2), ("weight_centres", 1), ("volume_centres", 1)):
             c = np.ascontiguousarray(getattr(self, name), dtype=np.float64)
             if c.shape != (N_CLASSES, cols) or not np.all(np.isfinite(c)):
@@ -107,7 +114,9 @@ class Discretizer:
     def to_dict(self) -> dict:
         return {"fuzzifier": FUZZIFIER,
                 "a1_features": "Zingg ratios (b/a, c/b) of the sorted box extents a >= b >= c",
-                "a1_centres_slender_medium_flat": self.shape_centres.tolist(),
+                "a1_order": self.a1_order,
+                "a1_classes": list(class_names(self.a1_order)),
+                "a1_centres": self.shape_centres.tolist(),
                 "a2_features": "log10(mass_kg)",
                 "a2_centres_heavy_medium_light": self.weight_centres.tolist(),
                 "a3_features": "log10(volume_m3)",
@@ -116,16 +125,21 @@ class Discretizer:
 
     @classmethod
     def from_dict(cls, doc: dict) -> Discretizer:
-        return cls(np.asarray(doc["a1_centres_slender_medium_flat"], dtype=np.float64),
+        a1_order = str(doc["a1_order"])
+        if list(doc["a1_classes"]) != list(class_names(a1_order)):
+            raise ValueError(f"a1_classes {doc['a1_classes']} do not match a1_order {a1_order!r}")
+        return cls(np.asarray(doc["a1_centres"], dtype=np.float64),
                    np.asarray(doc["a2_centres_heavy_medium_light"], dtype=np.float64),
                    np.asarray(doc["a3_centres_large_medium_small"], dtype=np.float64),
-                   {str(k): float(v) for k, v in doc["partition_coefficients"].items()})
+                   {str(k): float(v) for k, v in doc["partition_coefficients"].items()}, a1_order)
 
 
-def fit(dims_m: np.ndarray, weight_kg: np.ndarray, volume_m3: np.ndarray, rng: np.random.Generator) -> Discretizer:
-    """Fit the three attributes' centres on an object space (N objects)."""
+def fit(dims_m: np.ndarray, weight_kg: np.ndarray, volume_m3: np.ndarray, rng: np.random.Generator,
+        a1_order: str = DEFAULT_A1_ORDER) -> Discretizer:
+    """Fit the three attributes' centres on an object space (N objects); a1 numbered by ``a1_order``."""
+    class_names(a1_order)
     shape, fpc1 = fit_centres(shape_features(dims_m), rng)
     weight, fpc2 = fit_centres(log_feature(weight_kg), rng)
     volume, fpc3 = fit_centres(log_feature(volume_m3), rng)
-    return Discretizer(order_shape_centres(shape), order_descending(weight), order_descending(volume),
-                       {"a1": fpc1, "a2": fpc2, "a3": fpc3})
+    return Discretizer(order_shape_centres(shape, a1_order), order_descending(weight), order_descending(volume),
+                       {"a1": fpc1, "a2": fpc2, "a3": fpc3}, a1_order)

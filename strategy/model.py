@@ -3,8 +3,9 @@
 Training follows the paper's off-line section: rough-set reduction of the decision table (Table 1 by
 default), the reduced table (our Table 2) as training set, then BP, RBF and PNN, each with its
 hyper-parameters chosen by leave-one-out on that table alone (:mod:`strategy.loo`). The fuzzy c-means
-discretizer is fitted on the shipped object space (:mod:`strategy.object_space`). One seed drives
-everything through one ``numpy.random.Generator``, so the same seed gives the same model bit for bit.
+discretizer is fitted on the shipped object space (:mod:`strategy.object_space`), its a1 classes
+numbered by the model option ``a1_order`` (:mod:`strategy.a1_order`). One seed drives everything
+through one ``numpy.random.Generator``, so the same seed gives the same model bit for bit.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from strategy import bp, fcm, object_space, pnn, rbf
+from strategy.a1_order import DEFAULT_A1_ORDER
 from strategy.errors import TableError
 from strategy.loo import LooResult
 from strategy.roughsets import Rule, analyse
@@ -42,6 +44,11 @@ class StrategyModel:
     seed: int
     table_source: str
 
+    @property
+    def a1_order(self) -> str:
+        """How the a1 class numbers map to shapes (:mod:`strategy.a1_order`)."""
+        return self.discretizer.a1_order
+
     def inputs(self, table: DecisionTable) -> np.ndarray:
         """The reduct columns of ``table`` as network inputs; raises ``TableError`` if one is missing."""
         missing = [a for a in self.reduct if a not in table.attributes]
@@ -58,8 +65,11 @@ def _summary(results: tuple[LooResult, ...], chosen: dict) -> dict:
             "candidates": [r.as_dict() for r in results]}
 
 
-def train(table: DecisionTable, seed: int = 0) -> StrategyModel:
+def train(table: DecisionTable, seed: int = 0, a1_order: str = DEFAULT_A1_ORDER) -> StrategyModel:
     """Reduce ``table`` by rough sets and train the three networks on the reduced table.
+
+    ``a1_order`` says how ``table``'s a1 numbers read (:mod:`strategy.a1_order`); it only changes which
+    shape cluster of the discretizer gets which number, never the networks, which see the numbers.
 
     An inconsistent table is refused with its boundary region: a network would silently pick one of
     the conflicting decisions.
@@ -72,7 +82,7 @@ def train(table: DecisionTable, seed: int = 0) -> StrategyModel:
     reduced = report.reduced
     rng = np.random.default_rng(seed)
     space = object_space.load()
-    discretizer = fcm.fit(space.dims_m, space.mass_kg, space.volume_m3, rng)
+    discretizer = fcm.fit(space.dims_m, space.mass_kg, space.volume_m3, rng, a1_order)
     x = np.stack([reduced.column(a) for a in report.reduct], axis=1).astype(np.float64)
     y = reduced.decisions
     sigma, pnn_results = pnn.select_sigma(x, y)

@@ -20,7 +20,8 @@ from strategy.roughsets import Rule
 from strategy.tables import DecisionTable
 
 FORMAT = "fruit-workcell/grasp-strategy-model"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+"""2: the discretizer stores ``a1_order`` (version 1 had the paper-text a1 numbering implicitly)."""
 DEFAULT_MODEL = Path(__file__).resolve().parent / "data" / "default_model.json"
 
 

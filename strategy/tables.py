@@ -4,8 +4,9 @@ A table has one ``sample``/``samples`` column (labels; merged rows are written `
 paper's Table 2), a subset of the condition attributes ``a1``..``a5`` and a ``decision`` column
 (the grasp configuration 1..6). Values are the paper's discrete classes:
 
-- a1 shape 0 slender, 1 medium, 2 flat;  a2 weight 0 heavy, 1 medium, 2 light;
-- a3 volume 0 large, 1 medium, 2 small;  a4 rotative surface 0/1;  a5 free surrounding space 0/1.
+- a1 shape, three classes numbered as the model's ``a1_order`` says (:mod:`strategy.a1_order`);
+- a2 weight 0 heavy, 1 medium, 2 light;  a3 volume 0 large, 1 medium, 2 small;
+- a4 rotative surface 0/1;  a5 free surrounding space 0/1.
 """
 
 from __future__ import annotations

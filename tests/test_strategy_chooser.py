@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from strategy import fcm, model, model_io, object_space
+from strategy import a1_order, fcm, model, model_io, object_space
 from strategy.chooser import GraspChooser, ObjectAttributes
 from strategy.errors import ModelError, TableError
 from strategy.tables import DecisionTable, load_table, shipped_table_path
@@ -23,19 +23,58 @@ def _fruit(d, polar, mass, free=True):
     return ObjectAttributes((d, d, polar), mass, math.pi / 6 * d * d * polar, True, free)
 
 
-def test_fruit_of_every_species_discretizes_as_medium_shape_weight_volume(chooser):
+# The shipped model numbers a1 as Table 1 implies (a1_order "table": 0 compact, 1 flat, 2 slender;
+# strategy.a1_order); the first version used the paper text's (0 slender, 1 medium, 2 flat). The shape
+# clusters are the same, only their numbers changed, so these tests changed their expected a1 numbers.
+COMPACT, FLAT, SLENDER = 0, 1, 2
+
+
+def test_fruit_of_every_species_discretizes_as_compact_medium_weight_medium_volume(chooser):
+    assert chooser.model.a1_order == "table"
     for d, polar, mass in [(0.0587, 0.055, 0.09), (0.085, 0.08, 0.25), (0.053, 0.05, 0.08),  # apples, orange
                            (0.045, 0.04, 0.045), (0.056, 0.075, 0.12)]:  # mandarin, lemon (1.34 elongated)
-        assert chooser.discretize(_fruit(d, polar, mass)) == {"a1": 1, "a2": 1, "a3": 1, "a4": 1, "a5": 1}
+        assert chooser.discretize(_fruit(d, polar, mass)) == {"a1": COMPACT, "a2": 1, "a3": 1, "a4": 1, "a5": 1}
 
 
 def test_everyday_objects_discretize_as_the_paper_names_them(chooser):
     pencil = ObjectAttributes((0.19, 0.0072, 0.0072), 0.006, 7.7e-6, True, True)
     coin = ObjectAttributes((0.02426, 0.02426, 0.00175), 0.00567, 8.1e-7, True, True)
     bottle = ObjectAttributes((0.30, 0.076, 0.076), 1.25, 1.36e-3, True, False)
-    assert chooser.discretize(pencil)["a1"] == 0 and chooser.discretize(pencil)["a2"] == 2
-    assert chooser.discretize(coin)["a1"] == 2 and chooser.discretize(coin)["a3"] == 2
+    assert chooser.discretize(pencil)["a1"] == SLENDER and chooser.discretize(pencil)["a2"] == 2
+    assert chooser.discretize(coin)["a1"] == FLAT and chooser.discretize(coin)["a3"] == 2
     assert chooser.discretize(bottle)["a2"] == 0 and chooser.discretize(bottle)["a3"] == 0
+
+
+def test_both_a1_orders_number_the_same_shape_clusters():
+    space = object_space.load()
+    fits = {order: fcm.fit(space.dims_m, space.mass_kg, space.volume_m3, np.random.default_rng(0), order)
+            for order in a1_order.A1_ORDERS}
+    classes = {order: f.classes(space.dims_m, space.mass_kg, space.volume_m3)["a1"] for order, f in fits.items()}
+    names = {order: np.array(a1_order.class_names(order))[c] for order, c in classes.items()}
+    assert np.array_equal(names["table"], names["paper-text"])  # same objects, same shape, other number
+    index = {n: i for i, n in enumerate(space.names)}
+    for obj, shape in (("pencil", "slender"), ("golf ball", "compact"), ("coin", "flat")):
+        row = next(i for n, i in index.items() if obj in n.lower())
+        assert names["table"][row] == shape, obj
+    with pytest.raises(ValueError, match="unknown a1 order"):
+        fcm.fit(space.dims_m, space.mass_kg, space.volume_m3, np.random.default_rng(0), "alphabetical")
+
+
+def test_table1_agrees_with_the_named_examples_far_better_read_as_table_order():
+    """The evidence for the default: per configuration the a1 values of Table 1, read both ways."""
+    table = load_table(shipped_table_path("table1_decision_scheme"))
+    per_decision = a1_order.a1_values_per_decision(table)
+    assert per_decision[5] == {0: 0, 1: 5, 2: 0}  # coin/pill grasp: a1 = 1 in every row
+    assert per_decision[3] == {0: 6, 1: 0, 2: 1}  # golf-ball grasp: a1 = 0 in 6 of 7
+    assert per_decision[4][1] == 0  # apple grasp: never a1 = 1 (paper text: "medium")
+    table_order = a1_order.A1_ORDERS["table"]
+    paper_text = a1_order.A1_ORDERS["paper-text"]
+    lead = a1_order.evidence(table, a1_order.LEAD_EXAMPLES)  # golf ball, apple, coin, door handle
+    assert lead[0].order == table_order and (lead[0].consistent_rows, lead[0].rows) == (19, 25)
+    assert lead[1].consistent_rows < 19  # the table reading is the unique best on these four
+    assert a1_order.score(table, paper_text, a1_order.LEAD_EXAMPLES).consistent_rows == 1
+    every = {s.order: s.consistent_rows for s in a1_order.evidence(table)}  # + pencil, beer bottle
+    assert every[table_order] == 19 and every[paper_text] == 3 and max(every.values()) == 19
 
 
 def test_fcm_fit_is_deterministic_and_leaves_the_global_generator_alone():
@@ -57,8 +96,8 @@ def test_choose_ranks_all_six_with_posteriors_and_a_reason(chooser):
     assert len(r.posteriors) == 6 and math.isclose(sum(r.posteriors), 1.0)
     assert list(r.posteriors) == sorted(r.posteriors, reverse=True)
     assert r.classes["a5"] == 0 and "rule" in r.reason
-    # a training pattern gets its own decision first: sample 29 (1,1,1,0) -> 5
-    assert r.configurations[0] == 5
+    # a training pattern gets its own decision first: samples 3;26 (0,1,1,0) -> 3 (golf-ball grasp)
+    assert r.classes["a1"] == COMPACT and r.configurations[:2] == (3, 4)
 
 
 def test_an_unseen_pattern_falls_back_to_the_nearest_patterns(chooser):

@@ -6,8 +6,9 @@ import json
 
 import pytest
 
+from strategy.a1_order import A1_ORDERS, DEFAULT_A1_ORDER
 from strategy.tables import shipped_table_path
-from workcell.cli import main
+from workcell.cli import build_parser, main
 
 TABLE1 = str(shipped_table_path("table1_decision_scheme"))
 TABLE2 = str(shipped_table_path("table2_reduced_scheme"))
@@ -45,9 +46,31 @@ def test_evaluate_accepts_table1_layout(tmp_path):
 
 def test_train_writes_a_model_that_evaluate_reads(tmp_path):
     model = tmp_path / "m.json"
-    assert main(["strategy", "train", "--table", TABLE2, "--model", str(model)]) == 0
-    assert json.loads(model.read_text())["format_version"] == 1
+    assert main(["strategy", "train", "--table", TABLE2, "--model", str(model), "--seed", "7",
+                 "--a1-order", "paper-text"]) == 0
+    doc = json.loads(model.read_text())
+    assert doc["format_version"] == 2 and doc["seed"] == 7
+    assert doc["discretizer"]["a1_order"] == "paper-text"
+    assert doc["discretizer"]["a1_classes"] == ["slender", "compact", "flat"]
     assert main(["strategy", "evaluate", "--table", TABLE2, "--model", str(model), "--json", "-"]) == 0
+
+
+def test_cli_a1_orders_are_the_models():
+    parser = build_parser()
+    assert parser.parse_args(["strategy", "train"]).a1_order == DEFAULT_A1_ORDER
+    assert parser.parse_args(["strategy", "train"]).seed == 0
+    for order in A1_ORDERS:
+        assert parser.parse_args(["strategy", "train", "--a1-order", order]).a1_order == order
+
+
+@pytest.mark.parametrize("option", [["--seed", "-1"], ["--seed", "1.5"], ["--seed", "x"],
+                                    ["--a1-order", "alphabetical"]])
+def test_bad_train_options_exit_2_with_one_line(tmp_path, capsys, option):
+    with pytest.raises(SystemExit) as info:
+        main(["strategy", "train", "--model", str(tmp_path / "m.json"), *option])
+    assert info.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and option[0] in err[0] and not (tmp_path / "m.json").exists()
 
 
 @pytest.mark.parametrize("content, words", [

@@ -176,6 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     q = ssub.add_parser("train", help="train BP, RBF and PNN on a decision table")
     q.add_argument("--table", metavar="CSV", help="default: the paper's Table 1")
     q.add_argument("--model", metavar="PATH", help="where to save the model (JSON)")
+    q.add_argument("--seed", type=seed_int, default=0, help="seeds c-means and BP initialisation (default 0)")
+    q.add_argument("--a1-order", choices=("table", "paper-text"), default="table",  # strategy.a1_order.A1_ORDERS
+                   help="a1 numbering: table = 0 compact/1 flat/2 slender (default), paper-text = 0 slender/1 medium/2 flat")
     q = ssub.add_parser("evaluate", help="score the networks on an examination table")
     q.add_argument("--table", required=True, metavar="CSV")
     q.add_argument("--model", metavar="PATH")

@@ -86,8 +86,9 @@ def _train(args: argparse.Namespace) -> int:
     from strategy.tables import shipped_table_path
 
     table = _table(args.table or shipped_table_path("table1_decision_scheme"))
-    trained = model.train(table, seed=0)
-    _say(f"trained on {table.source}: reduct {trained.reduct}, {len(trained.table)} training rows")
+    trained = model.train(table, seed=args.seed, a1_order=args.a1_order)
+    _say(f"trained on {table.source} (seed {trained.seed}, a1 order {trained.a1_order!r}): reduct {trained.reduct}, "
+         f"{len(trained.table)} training rows")
     for name in model.NETWORKS:
         s = trained.selection[name]
         _say(f"  {name}: {s['chosen']}; leave-one-out {s['loo_correct']}/{s['loo_total']} "
