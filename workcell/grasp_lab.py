@@ -176,9 +176,12 @@ def object_position_in_palm_m(configuration: int, shape: str, size_m: Sequence[f
         return np.array([0.0, 0.0, depth + 0.004])
     if mode == PINCH:
         return np.array([0.0, 0.0, _pinch_depth_m(half_width)])
-    # PULL: inside the hook of the three fingers lined up on the -x side, above the proximal phalanges
-    x = -(TRACK_RADIUS_M - PHALANX_THICKNESS_M / 2 - half_width - 0.004)
-    return np.array([x, 0.0, KNUCKLE_SIZE_M[2] + PHALANX_LENGTH_M[0] + 0.3 * PHALANX_LENGTH_M[1]])
+    # PULL: inside the hook of the three fingers lined up on the -x side: beside the straight proximal
+    # phalanges, just below the middle joints, so that the curled middle and distal close over it and a
+    # pull along the approach presses it up into the middle phalanges rather than toward the palm
+    x = -(TRACK_RADIUS_M - PHALANX_THICKNESS_M / 2 - half_width - 0.009)  # clear of the fingers at +-155 deg
+    z = KNUCKLE_SIZE_M[2] + PHALANX_LENGTH_M[0] - PHALANX_THICKNESS_M / 2 - half_width - 0.003
+    return np.array([x, 0.0, z])
 
 
 def _create_object(client: int, shape: str, size_m: Sequence[float], mass_kg: float,

@@ -124,12 +124,14 @@ DEFAULT_GRIP_FORCE_N = 15.0
 
 # Contact parameters of the rubber pads and the palm (documented in docs/robot.md).
 PAD_LATERAL_FRICTION = 1.0
-PAD_SPINNING_FRICTION = 0.002
-PAD_ROLLING_FRICTION = 0.0001
+PAD_SPINNING_FRICTION = 0.005
+PAD_ROLLING_FRICTION = 0.001
 PALM_LATERAL_FRICTION = 0.8
 STOP_APPROACH_GAIN_1_S = 60.0  # speed target = gain * distance to the stop, capped by the speed limit
 STOP_BAND_RAD = math.radians(0.5)
 JOINT_ARMATURE_KG_M2 = 1e-4
+HOLD_BACKLASH_RAD = math.radians(0.3)  # a held joint may give this much before its lock bears
+RATCHET_STEP_RAD = math.radians(0.1)  # the lock follows a closing joint in steps this fine
 
 
 class _FingerDrive:
@@ -243,8 +245,7 @@ class Hand:
         spec = _spec(configuration)
         self._attach(sim)
         self.configuration = spec.number
-        for drive in self._drives.values():
-            drive.release()
+        self._release()
         self._command_open()
         targets = self.spread_targets_rad(configuration)
         for f, target in targets.items():
@@ -276,13 +277,13 @@ class Hand:
         model = self.tendon
         arms = _routing(spec.mode, model.moment_arm_m)
         tension_cap = force_n * model.reference_lever_m / model.moment_arm_m[0]
+        self._release()
         for f, drive in self._drives.items():
-            drive.release()
             drive.closing = f in spec.active_fingers
             drive.arms = arms
             drive.tension_cap_n = tension_cap if drive.closing else 0.0
             if drive.closing and spec.mode == PULL:  # the hook: the proximal stays where the preshape put it
-                drive.held_q_rad[0] = self._q(self._joints[f][0])
+                self._hold(drive, 0, self._joints[f][0], self._q(self._joints[f][0]) - HOLD_BACKLASH_RAD)
         active = [j for f in spec.active_fingers for j in self._joints[f]]
         start = sim.sim_time_s
         quiet_steps = [0]
@@ -297,8 +298,9 @@ class Hand:
         done = sim.run_for(timeout_s, until=settled)
         for f in spec.active_fingers:
             drive = self._drives[f]
-            drive.held_q_rad = [self._q(j) if held is None else held
-                                for j, held in zip(self._joints[f], drive.held_q_rad, strict=True)]
+            for k, j in enumerate(self._joints[f]):
+                if drive.held_q_rad[k] is None:
+                    self._hold(drive, k, j, self._q(j) - HOLD_BACKLASH_RAD)
         return GraspState(
             configuration=spec.number,
             settled=done,
@@ -310,8 +312,7 @@ class Hand:
     def open(self, sim: Simulation, timeout_s: float = 1.0) -> bool:
         """Release the tendons and drive the fingers back to their open pose."""
         self._attach(sim)
-        for drive in self._drives.values():
-            drive.release()
+        self._release()
         self._command_open()
         return sim.run_for(timeout_s, until=self._fingers_open)
 
@@ -363,9 +364,10 @@ class Hand:
         return p.getJointState(self.body_id, joint, physicsClientId=self.client)[0]
 
     def _open_pose(self) -> dict[int, float]:
-        """Proximal splayed out for envelop/pull (room for a 100 mm fruit), straight for pinch."""
+        """Proximal splayed out for envelop (room for a 100 mm fruit), straight for pinch and pull (the
+        pull's hook is the straight proximal with the middle and distal curled over the bar)."""
         spec = CONFIGURATIONS.get(self.configuration) if self.configuration else None
-        splay = -0.30 if spec is None or spec.mode != PINCH else 0.0
+        splay = -0.30 if spec is None or spec.mode == ENVELOP else 0.0
         return {j: (splay if k == 0 else 0.0) for f in FINGERS for k, j in enumerate(self._joints[f])}
 
     def _fingers_open(self) -> bool:
@@ -380,6 +382,32 @@ class Hand:
         for j, q in pose.items():
             p.setJointMotorControl2(self.body_id, j, p.POSITION_CONTROL, targetPosition=q, force=1.0,
                                     maxVelocity=self.tendon.joint_speed_limit_rad_s / 2, physicsClientId=self.client)
+
+    def _hold(self, drive: _FingerDrive, k: int, joint: int, angle_rad: float) -> float:
+        """Lock joint ``k`` against opening below ``angle_rad``: its lower limit moves there."""
+        held = float(np.clip(angle_rad, self.lower_rad[joint], self.upper_rad[joint] - STOP_BAND_RAD))
+        drive.held_q_rad[k] = held
+        self._set_lower_limit(joint, held)
+        return held
+
+    def _ratchet(self, drive: _FingerDrive, k: int, joint: int, q: float) -> float:
+        """Advance joint ``k``'s held angle as the finger closes further (never back)."""
+        held = drive.held_q_rad[k]
+        if q - HOLD_BACKLASH_RAD > held + RATCHET_STEP_RAD:
+            held = self._hold(drive, k, joint, q - HOLD_BACKLASH_RAD)
+        return held
+
+    def _set_lower_limit(self, joint: int, lower_rad: float) -> None:
+        p.changeDynamics(self.body_id, joint, jointLowerLimit=lower_rad, jointUpperLimit=self.upper_rad[joint],
+                         jointLimitForce=self._stop_torque_nm[joint], physicsClientId=self.client)
+
+    def _release(self) -> None:
+        """Tendons slack, every self-locking hold let go (the URDF's lower limits back)."""
+        for f, drive in self._drives.items():
+            for k, held in enumerate(drive.held_q_rad):
+                if held is not None:
+                    self._set_lower_limit(self._joints[f][k], self.lower_rad[self._joints[f][k]])
+            drive.release()
 
     def _actuate(self, sim: Simulation) -> None:
         """Apply the tendon torques of the closing fingers (a Simulation hook, after every step)."""
@@ -400,29 +428,22 @@ class Hand:
                        - model.spring_nm_per_rad[k] * (q - self.lower_rad[j]))
                 held = drive.held_q_rad[k]
                 if held is not None:
-                    drive.held_q_rad[k] = held = max(held, min(q, self.upper_rad[j]))  # a ratchet
-                # Toward a stop the speed target falls to zero at the stop, and a joint resting on its
-                # stop is held there with the stop's rated torque: pybullet's soft joint limits alone give
-                # way when a 1.6 N m proximal torque acts on a chain of 20 g phalanges. A held joint treats
-                # its held angle as the stop against opening.
+                    held = self._ratchet(drive, k, j, q)
+                # Toward a stop the speed target falls to zero at the stop (pybullet's joint-limit
+                # constraint, rated-torque strong, does the holding). A held joint's lower stop is its
+                # held angle: the self-locking drive is a lower limit that ratchets closed with the finger.
+                lower = self.lower_rad[j] if held is None else held
                 if tau > 0:
                     stop, gap = self.upper_rad[j], self.upper_rad[j] - q
                 else:
-                    stop = self.lower_rad[j] if held is None else held
-                    gap = q - stop
-                if held is not None and q < held:
-                    stop, gap = held, q - held
-                    tau = max(tau, 0.0)
+                    stop, gap = lower, q - lower
                 speed = float(np.clip((stop - q) * STOP_APPROACH_GAIN_1_S, -model.joint_speed_limit_rad_s,
                                       model.joint_speed_limit_rad_s))
-                if tau > 0 and gap >= STOP_BAND_RAD and (held is None or q >= held):
-                    speed = float(min(speed, model.joint_speed_limit_rad_s))
-                # past the stop (or the held angle) the holding torque grows with the overshoot, up to the
-                # rated torque: a stiff but smooth stop (a step to the rated torque rings the light chain)
+                # past the stop the holding torque grows with the overshoot, up to the rated torque: a
+                # stiff but smooth stop beside pybullet's limit constraint
                 overshoot = max(0.0, -gap)
-                hold = self._stop_torque_nm[j] * min(1.0, overshoot / STOP_BAND_RAD)
                 velocities.append(speed)
-                forces.append(abs(tau) + hold)
+                forces.append(abs(tau) + self._stop_torque_nm[j] * min(1.0, overshoot / STOP_BAND_RAD))
             p.setJointMotorControlArray(self.body_id, joints, p.VELOCITY_CONTROL, targetVelocities=velocities,
                                         forces=forces, physicsClientId=self.client)
 
