@@ -1,67 +1,89 @@
 """The grasp lab's must-show cases (issue 2), run through real pybullet physics.
 
-Cases the hand does not meet yet are marked xfail with the measured shortfall, so they are visible and
-turn into failures-to-fix (xpass) the day they work.
+Each trial runs once (cached per request) and several tests read its result. A case the hand does not
+meet yet is marked xfail with the measured shortfall, so it is visible and turns into an xpass the day
+it works.
 """
 
 from __future__ import annotations
 
+import functools
 import subprocess
 import sys
 
 import pytest
 
-from workcell.grasp_lab import GraspRequest, grasp_trial
+from workcell.grasp_lab import GraspRequest, GraspResult, grasp_trial
 
-ENVELOP_CASES = [
-    pytest.param(4, "sphere", (0.060,), id="c4-sphere-60"),
-    pytest.param(4, "sphere", (0.075,), id="c4-sphere-75"),
-    pytest.param(4, "sphere", (0.090,), id="c4-sphere-90"),
-    pytest.param(2, "cylinder", (0.070, 0.150), id="c2-cylinder-70x150"),
-]
+GOLF_BALL_KG = 0.046  # a golf ball: 42.7 mm, 45.9 g (the 30 mm sphere of the issue at a golf ball's mass)
+PILL_KG = 0.003  # a 10 x 20 mm pill/coin-like cylinder of ~1.9 g/cm3 weighs ~3 g
+
+ENVELOP = {
+    "c4-sphere-60": GraspRequest(4, "sphere", (0.060,), mass_kg=0.2, pull_n=30.0),
+    "c4-sphere-75": GraspRequest(4, "sphere", (0.075,), mass_kg=0.2, pull_n=30.0),
+    "c4-sphere-90": GraspRequest(4, "sphere", (0.090,), mass_kg=0.2, pull_n=30.0),
+    "c2-cylinder-70x150": GraspRequest(2, "cylinder", (0.070, 0.150), mass_kg=0.2, pull_n=30.0),
+}
+PINCH_3 = GraspRequest(3, "sphere", (0.030,), mass_kg=GOLF_BALL_KG)
+PINCH_5 = GraspRequest(5, "cylinder", (0.010, 0.020), mass_kg=PILL_KG)
+PULL_6 = GraspRequest(6, "cylinder", (0.020, 0.150), mass_kg=0.2, pull_n=10.0)
+EVERY_CASE = {**ENVELOP, "c3-sphere-30": PINCH_3, "c5-cylinder-10x20": PINCH_5, "c6-bar-20": PULL_6}
 
 
-@pytest.mark.parametrize(("configuration", "shape", "size"), ENVELOP_CASES)
-def test_envelop_holds_against_30_n_pull(configuration, shape, size):
-    result = grasp_trial(GraspRequest(configuration, shape, size, mass_kg=0.2, pull_n=30.0))
+@functools.cache
+def trial(request: GraspRequest) -> GraspResult:
+    return grasp_trial(request)
+
+
+@pytest.mark.parametrize("case", list(ENVELOP))
+def test_envelop_holds_against_30_n_pull_with_two_phalanges_on_every_finger(case):
+    result = trial(ENVELOP[case])
     assert result.held, result.to_json()
     assert result.slip_m < 0.01
-    assert result.max_object_speed_m_s < 1.0
-    touching = result.phalanges_touching()
-    assert sum(len(v) >= 2 for v in touching.values()) >= 2, touching
-
-
-@pytest.mark.xfail(reason="envelop: not every finger has two phalanges in contact yet (thumb often one)",
-                   strict=False)
-@pytest.mark.parametrize(("configuration", "shape", "size"), ENVELOP_CASES)
-def test_envelop_every_finger_two_phalanges(configuration, shape, size):
-    result = grasp_trial(GraspRequest(configuration, shape, size, mass_kg=0.2, pull_n=30.0))
     touching = result.phalanges_touching()
     assert all(len(v) >= 2 for v in touching.values()), touching
 
 
-@pytest.mark.xfail(reason="joints reach ~2 deg past their stops during the preshape swing", strict=False)
-def test_no_joint_beyond_limit_by_more_than_a_degree():
-    result = grasp_trial(GraspRequest(4, "sphere", (0.075,), mass_kg=0.2, pull_n=30.0))
-    assert result.max_joint_limit_violation_deg <= 1.0
+@pytest.mark.parametrize("case", list(EVERY_CASE))
+def test_no_joint_beyond_its_limit_and_nothing_launched(case):
+    result = trial(EVERY_CASE[case])
+    assert result.max_joint_limit_violation_deg <= 1.0, result.max_joint_limit_violation_deg
+    assert result.max_object_speed_m_s <= 1.0, result.max_object_speed_m_s
 
 
-@pytest.mark.xfail(reason="pinch: the straight fingertips squeeze small objects out (not held yet)", strict=False)
-@pytest.mark.parametrize(("configuration", "shape", "size", "mass"), [
-    pytest.param(3, "sphere", (0.030,), 0.05, id="c3-sphere-30"),
-    pytest.param(5, "cylinder", (0.010, 0.020), 0.005, id="c5-cylinder-10x20"),
-])
-def test_pinch_holds_with_distal_phalanges_only(configuration, shape, size, mass):
-    result = grasp_trial(GraspRequest(configuration, shape, size, mass_kg=mass))
+def test_pinch_3_holds_a_golf_ball_sized_sphere_with_distal_phalanges_only():
+    result = trial(PINCH_3)
+    assert result.held, result.to_json()
+    touching = result.phalanges_touching()
+    assert all(phalanges == ["distal"] for phalanges in touching.values()), touching
+
+
+@pytest.mark.xfail(reason="pinch 5 holds the 3 g 10 x 20 mm cylinder (slip ~14 mm < 20 mm) but it rolls down the "
+                          "tilted pads onto the thumb's middle phalanx", strict=False)
+def test_pinch_5_holds_a_pill_with_distal_phalanges_only():
+    result = trial(PINCH_5)
+    assert result.held, result.to_json()
+    touching = result.phalanges_touching()
+    assert touching[1] == ["distal"] and touching[3] == ["distal"] and touching[2] == [], touching
+    assert result.slip_m < 0.005
+
+
+def test_pull_hooks_a_20_mm_bar_against_10_n():
+    result = trial(PULL_6)
+    assert result.held, result.to_json()
+    assert result.slip_m < 0.01
+    assert result.palm_contact_n < 1.0  # hooked by the fingers, not pressed against the palm
+    assert sum(1 for v in result.phalanges_touching().values() if v) == 3
+
+
+def test_close_settles_fast_and_gently_on_an_apple_sized_sphere():
+    """The episode's cycle budget needs close() back in well under a second; the default grip must not
+    bruise (per-phalanx force well under 15 N with the fruit just hanging in the hand)."""
+    result = trial(GraspRequest(4, "sphere", (0.075,), mass_kg=0.2, pull_n=0.0))
     assert result.held
-    for phalanges in result.phalanges_touching().values():
-        assert set(phalanges) <= {"distal"}
-
-
-@pytest.mark.xfail(reason="pull: the bar is pressed against the palm and slips 5 cm under 10 N", strict=False)
-def test_pull_hooks_a_bar():
-    result = grasp_trial(GraspRequest(6, "cylinder", (0.020, 0.150), mass_kg=0.2, pull_n=10.0))
-    assert result.held
+    assert result.closed_settled
+    assert result.closing_time_s < 0.7, result.closing_time_s
+    assert result.max_contact_force_n < 15.0, result.max_contact_force_n  # measured ~12 N, closing impact included
 
 
 def test_preshape_reaches_every_track_position():

@@ -131,7 +131,8 @@ STOP_APPROACH_GAIN_1_S = 60.0  # speed target = gain * distance to the stop, cap
 STOP_BAND_RAD = math.radians(0.5)
 JOINT_ARMATURE_KG_M2 = 1e-4
 HOLD_BACKLASH_RAD = math.radians(0.3)  # a held joint may give this much before its lock bears
-RATCHET_STEP_RAD = math.radians(0.1)  # the lock follows a closing joint in steps this fine
+RATCHET_STEP_RAD = math.radians(0.1)
+PINCH_STOP_RAD = math.radians(1.5)  # the pinch stops sit this far inside the straight joint limits  # the lock follows a closing joint in steps this fine
 
 
 class _FingerDrive:
@@ -282,6 +283,9 @@ class Hand:
             drive.closing = f in spec.active_fingers
             drive.arms = arms
             drive.tension_cap_n = tension_cap if drive.closing else 0.0
+            if drive.closing and spec.mode == PINCH:  # the pinch stops: middle and distal straight, locked
+                for k in (1, 2):  # a hair inside the URDF limit, so the tip load cannot push them past it
+                    self._hold(drive, k, self._joints[f][k], self.lower_rad[self._joints[f][k]] + PINCH_STOP_RAD)
             if drive.closing and spec.mode == PULL:  # the hook: the proximal stays where the preshape put it
                 self._hold(drive, 0, self._joints[f][0], self._q(self._joints[f][0]) - HOLD_BACKLASH_RAD)
         active = [j for f in spec.active_fingers for j in self._joints[f]]
