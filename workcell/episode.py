@@ -20,14 +20,14 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from perception.camera import CameraModel
+from perception.camera import CameraModel, look_at
 from perception.capture import capture, release_renderer, select_renderer
 from perception.pipeline import Percept, perceive_frame
 from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
-from workcell.commands.perceive import perception_settings, platform_pose, species_priors
+from workcell.commands.perceive import perception_settings, species_priors
 from workcell.contact_monitor import ContactMonitor
-from workcell.grasp_poses import TcpPose, drop_pose
+from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose
 from workcell.metrics import FruitRecord, summarize
 from workcell.pick import PULL_BACK_M, TWIST_RAD, Mover, StageClock, candidate_approaches, wrist_reading_n
 from workcell.scenario import Scenario, load_scenario
@@ -39,6 +39,10 @@ log = logging.getLogger(__name__)
 GRAVITY_M_S2 = 9.81
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
+
+TRAVEL_CONFIGURATION = 1
+"""The hand moves between picks open in pinch shape (fingers straight): the splayed envelop shape
+reaches past the palm and would hit the arm in the folded poses."""
 
 __all__ = ["Episode", "EpisodeResult", "run_episode", "summarize"]
 
@@ -136,7 +140,7 @@ class Episode:
         self.false_positive_count = 0
         self.wall_t0 = time.perf_counter()
         self.sim_t0 = self.sim.sim_time_s
-        self.hand.preshape(4, self.sim)
+        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         self._settle(0.5)
         if self.video_path is not None:
             from workcell.video import VideoRecorder
@@ -166,9 +170,20 @@ class Episode:
 
     def survey(self) -> list[Percept]:
         """Fruit seen by the platform camera inside the working section."""
+        percepts: list[Percept] = []
+        cam = self.scenario.camera.platform
         with self.clock.timed("perception"):
-            frame = capture(self.client, self.platform_camera, platform_pose(self.scenario), self.renderer)
-            percepts = perceive_frame(frame, self.priors, self.settings)
+            for position, look_at_m in cam.poses():
+                pose = look_at(np.asarray(position), np.asarray(look_at_m), np.asarray(cam.up_m, dtype=float))
+                frame = capture(self.client, self.platform_camera, pose, self.renderer)
+                for q in perceive_frame(frame, self.priors, self.settings):
+                    c = np.asarray(q.measurement.centre_world_m)
+                    twin = next((k for k, o in enumerate(percepts) if np.linalg.norm(
+                        np.asarray(o.measurement.centre_world_m) - c) < MATCH_RADIUS_M), None)
+                    if twin is None:
+                        percepts.append(q)
+                    elif q.measurement.visible_fraction > percepts[twin].measurement.visible_fraction:
+                        percepts[twin] = q
         section = self.scenario.episode.working_section
         return [q for q in percepts if section.contains(np.asarray(q.measurement.centre_world_m), -0.05)]
 
@@ -272,18 +287,17 @@ class Episode:
         if not approaches:
             return AttemptResult(configuration, False, "reach", "perception found no free approach direction",
                                  unreachable=True)
-        self.hand.preshape(configuration, self.sim)
+        if self.hand.configuration != TRAVEL_CONFIGURATION:
+            self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         checker = self.mover.checker()
         try:
-            chosen, q_pre, q_grasp_seed = None, None, None
+            chosen, q_pre = None, None
             for a in approaches:
                 res = self.mover.ik(checker, a.pre_grasp, [self.robot.arm_q(), *self._ik_seeds()])
                 if not res.ok:
                     continue
-                res_g = self.mover.ik(checker, a.grasp, [res.q])
-                if res_g.ok or True:
-                    chosen, q_pre, q_grasp_seed = a, res.q, res.q
-                    break
+                chosen, q_pre = a, res.q
+                break
             if chosen is None:
                 return AttemptResult(configuration, False, "reach", "no verified IK for any free approach",
                                      unreachable=True)
@@ -301,8 +315,8 @@ class Episode:
             radius = m.diameter_m / 2
             if record is not None:
                 record.estimated_diameter_m = m.diameter_m
-        depth = -(0.05 - radius - 0.004)
-        grasp = TcpPose(centre + chosen.approach_world * depth, chosen.grasp.quaternion_xyzw)
+        self.hand.preshape(configuration, self.sim)
+        grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
         target = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
         checker = self.mover.checker(target=target, margin_m=0.0)
         try:
@@ -341,7 +355,8 @@ class Episode:
         if self._fingers_touching() < 2:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", "the fruit slipped out of the hand")
-        weight_n = float(tare[2] - wrist_reading_n(self.robot, self.ft_joint)[2]) if tare is not None else float("nan")
+        # the palm joint's reaction grows by the fruit's weight (pybullet reports the child's pull on the joint)
+        weight_n = float(wrist_reading_n(self.robot, self.ft_joint)[2] - tare[2]) if tare is not None else float("nan")
         mass_kg = weight_n / GRAVITY_M_S2
         if record is not None:
             record.estimated_mass_kg = mass_kg
@@ -404,7 +419,7 @@ class Episode:
 
     def _retreat_to_safe(self) -> None:
         """After a pick: hand open and tared for the next reach (tare: the sensor with an empty hand)."""
-        self.hand.preshape(4, self.sim)
+        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         self._settle(0.1)
         self._tare = wrist_reading_n(self.robot, self.ft_joint)
 

@@ -13,6 +13,8 @@ import numpy as np
 import pybullet as p
 
 WORLD_UP = np.array([0.0, 0.0, 1.0])
+TCP_IN_PALM_M = 0.05
+"""The TCP stands this far in front of the palm frame along the approach (urdf/generate.py TCP_OFFSET_M)."""
 
 
 @dataclass(frozen=True)
@@ -92,3 +94,14 @@ def drop_pose(point_world_m: np.ndarray) -> TcpPose:
     """The hand over a bin, palm facing down (approach = world -z), thumb toward world +x."""
     rotation = world_from_tcp_rotation(np.array([0.0, 0.0, -1.0]), up_hint=np.array([-1.0, 0.0, 0.0]))
     return TcpPose(np.asarray(point_world_m, dtype=float), quaternion_from_rotation(rotation))
+
+
+def grasp_pose(configuration: int, centre_world_m: np.ndarray, diameter_m: float,
+               quaternion_xyzw: np.ndarray) -> TcpPose:
+    """The TCP pose that puts a round fruit where the configuration grasps it (the grasp lab's placement)."""
+    from workcell.grasp_lab import object_position_in_palm_m
+
+    rotation = np.array(p.getMatrixFromQuaternion(np.asarray(quaternion_xyzw).tolist())).reshape(3, 3)
+    fruit_in_palm = object_position_in_palm_m(configuration, "sphere", (diameter_m,))
+    tcp_in_palm = np.array([0.0, 0.0, TCP_IN_PALM_M])
+    return TcpPose(np.asarray(centre_world_m) - rotation @ (fruit_in_palm - tcp_in_palm), np.asarray(quaternion_xyzw))

@@ -12,7 +12,7 @@ OUTCOMES = ("picked", "dropped", "damaged", "missed", "unreachable", "not_detect
 
 # Contact model for bruising (docs/episodes.md): a soft silicone finger pad on fruit flesh, Hertzian
 # sphere-on-flat contact. Mean pressure = F / (pi a^2), a = (3 F R / (4 E*))^(1/3).
-PAD_YOUNG_MODULUS_PA = 1.0e6      # silicone rubber, Shore ~30A
+PAD_YOUNG_MODULUS_PA = 0.3e6      # soft silicone gel pad (Shore ~00-50), as harvesting grippers use
 PAD_POISSON = 0.49
 FLESH_YOUNG_MODULUS_PA = 4.0e6    # apple flesh, 2-6 MPa in compression tests
 FLESH_POISSON = 0.35

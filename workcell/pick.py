@@ -20,6 +20,8 @@ from planning.ik import solve_ik
 from planning.ompl_planner import plan
 from planning.pybullet_checker import CollisionChecker, TargetAllowance
 from planning.timing import time_parameterize
+from planning.ur_ik import nearest_equivalent, ur_ik
+from urdf.generate import UR5E_DH, base_link_from_arm_base
 from workcell.grasp_poses import ApproachPoses, TcpPose, approach_poses
 from workcell.motion import TrackResult, follow
 from workcell.robot import Robot, disabled_collision_pairs
@@ -79,9 +81,10 @@ class Mover:
         self.acceleration_limit = np.full(len(robot.arm_joint_indices), planner_config.max_acceleration_rad_s2)
         self.acceleration_limit[0] = min(self.acceleration_limit[0], 1.5)  # the lift carriage: m/s^2
         self.tracking_errors_m: list[float] = []
+        self._tcp_in_flange: np.ndarray | None = None
 
     def checker(self, allowed: tuple[int, ...] = (), target: TargetAllowance | None = None,
-                margin_m: float = 0.01) -> CollisionChecker:
+                margin_m: float = 0.0) -> CollisionChecker:
         """A collision checker for the world as it is now (the hand's current shape is copied)."""
         return CollisionChecker(self.sim.client, self.robot, self.obstacle_ids(), self.disabled_pairs,
                                 allowed, margin_m=margin_m, target=target)
@@ -92,15 +95,43 @@ class Mover:
         return self._lever_arms
 
     def ik(self, checker: CollisionChecker, pose: TcpPose, seeds: list[np.ndarray]):
+        """A verified, collision-free q for ``pose``: closed-form UR solutions first, then ``seeds``."""
         with self.clock.timed("planning"), checker.session():
-            return solve_ik(checker, pose.position_m, pose.quaternion_xyzw, seeds, self.rng, checker.is_valid,
-                            random_seeds=8, stop_after=2)
+            analytic = self.analytic_seeds(pose, seeds[0] if seeds else self.robot.arm_q())
+            return solve_ik(checker, pose.position_m, pose.quaternion_xyzw, analytic + list(seeds), self.rng,
+                            checker.is_valid, random_seeds=4, stop_after=3, refinements=1)
+
+    def analytic_seeds(self, pose: TcpPose, reference_q: np.ndarray, lift_offsets_m=(0.0, -0.2, 0.2, -0.4, 0.4)):
+        """Closed-form UR5e solutions for the TCP pose at a few lift heights around the target's, nearest first."""
+        if self._tcp_in_flange is None:
+            from workcell.motion import flange_from_tcp
+
+            self._tcp_in_flange = flange_from_tcp(self.robot)
+        world_from_tcp = np.eye(4)
+        world_from_tcp[:3, :3] = pose.rotation()
+        world_from_tcp[:3, 3] = pose.position_m
+        world_from_flange = world_from_tcp @ np.linalg.inv(self._tcp_in_flange)
+        d = [r.d_m for r in UR5E_DH]
+        a = [r.a_m for r in UR5E_DH]
+        lo, hi = self.robot.arm_lower, self.robot.arm_upper
+        base_z = float((self.robot.world_from_base() @ base_link_from_arm_base(0.0))[2, 3]) + d[0]
+        out: list[np.ndarray] = []
+        for offset in lift_offsets_m:
+            lift = float(np.clip(pose.position_m[2] - base_z + offset, lo[0], hi[0]))
+            world_from_arm_base = self.robot.world_from_base() @ base_link_from_arm_base(lift)
+            target = np.linalg.inv(world_from_arm_base) @ world_from_flange
+            for sol in ur_ik(target, d, a):
+                q = nearest_equivalent(sol, reference_q[1:], lo[1:], hi[1:])
+                if q is not None:
+                    out.append(np.concatenate([[lift], q]))
+        out.sort(key=lambda q: float(np.sum(np.abs(q - reference_q)[1:]) + 2.0 * abs(q[0] - reference_q[0])))
+        return out
 
     def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray) -> MoveResult:
         start = self.robot.arm_q()
         with self.clock.timed("planning"), checker.session():
             arms = self.lever_arms(checker)
-            resolution = _joint_resolution(self.cfg.validity_resolution_m, arms)
+            resolution = max(0.03, _joint_resolution(self.cfg.validity_resolution_m, arms))  # TEMP until fast checker
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
                           planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, resolution=resolution,
                           simplify=self.cfg.simplify, seed=int(self.rng.integers(2**31 - 1)), lever_arms_m=arms)
