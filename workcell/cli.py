@@ -8,9 +8,11 @@ when it is used, so ``workcell strategy ...`` never loads pybullet. Exit codes: 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import math
+import os
 import sys
 from collections.abc import Sequence
 
@@ -213,15 +215,38 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
+    with _c_stdout_to_stderr():
+        try:
+            module = importlib.import_module(f"workcell.commands.{_MODULES[args.command]}")
+            return int(module.run(args) or 0)
+        except InputError as exc:
+            sys.stderr.write(f"workcell {args.command}: {exc}\n")
+            return 2
+        except KeyboardInterrupt:
+            sys.stderr.write("interrupted\n")
+            return 130
+
+
+@contextlib.contextmanager
+def _c_stdout_to_stderr():
+    """Native libraries (the EGL renderer plugin, OMPL) print on the C-level stdout. Standard output
+    belongs to ``--json -``: point file descriptor 1 at stderr and give Python's ``sys.stdout`` a
+    private duplicate of the real standard output for the command's lifetime."""
+    sys.stdout.flush()
+    saved_fd = os.dup(1)
+    saved_stdout = sys.stdout
     try:
-        module = importlib.import_module(f"workcell.commands.{_MODULES[args.command]}")
-        return int(module.run(args) or 0)
-    except InputError as exc:
-        sys.stderr.write(f"workcell {args.command}: {exc}\n")
-        return 2
-    except KeyboardInterrupt:
-        sys.stderr.write("interrupted\n")
-        return 130
+        os.dup2(2, 1)
+        sys.stdout = os.fdopen(os.dup(saved_fd), "w", closefd=True)
+        yield
+    finally:
+        try:
+            sys.stdout.flush()
+            sys.stdout.close()
+        finally:
+            sys.stdout = saved_stdout
+            os.dup2(saved_fd, 1)
+            os.close(saved_fd)
 
 
 if __name__ == "__main__":
