@@ -44,27 +44,96 @@ def perceive_frame(frame: Frame, priors: tuple[SpeciesPrior, ...] | list[Species
     priors = tuple(priors)
     out: list[Percept] = []
     for det in detect(frame, priors, settings.detector):
-        try:
-            m = measure(det, frame, priors, settings.measure)
-        except MeasurementError as exc:
-            log.debug("dropped a blob at %s: %s", det.bbox_px, exc)
-            continue
-        if not m.rotative:
-            log.debug("dropped a blob at %s: not round (rms %.4f m)", det.bbox_px, m.fit_rms_m)
-            continue
-        chosen = _species_by_size(det, m, frame, priors, settings)
-        if chosen is None:
-            log.debug("dropped a blob at %s: diameter %.4f m fits no species", det.bbox_px, m.diameter_m)
-            continue
-        if chosen.name != m.species:
-            det = dataclasses.replace(det, species=chosen.name)
-            flags = tuple(f for f in m.flags if f != "size_outside_prior")
-            m = dataclasses.replace(m, species=chosen.name, weight_kg=m.volume_m3 * chosen.density_kg_m3,
-                                    flags=flags)
-        out.append(Percept(det, m))
+        q = _measure_blob(det, frame, priors, settings)
+        if q is not None:
+            out.append(q)
+    out = _merge_split_blobs(out, frame, priors, settings)
     cam = frame.world_from_camera[:3, 3]
     out.sort(key=lambda p: float(np.linalg.norm(np.asarray(p.measurement.centre_world_m) - cam)))
     return out
+
+
+def same_fruit(a: Measurement, b: Measurement) -> bool:
+    """Two measurements are one fruit: their centres lie within half the smaller diameter.
+
+    Distinct fruit cannot be closer than about one diameter (their surfaces would intersect), while two
+    looks at one fruit (two cameras, or two blobs of it either side of a leaf) agree to millimetres.
+    """
+    gap = float(np.linalg.norm(np.subtract(a.centre_world_m, b.centre_world_m)))
+    return gap < 0.5 * min(a.diameter_m, b.diameter_m)
+
+
+def view_quality(q: Percept) -> float:
+    """How much a percept is worth trusting, to choose between two views of one fruit.
+
+    The confidence already rewards visibility and a tight fit; a fruit cut by the image border may be
+    larger than it looks, so such a view loses to any whole one.
+    """
+    m = q.measurement
+    return float(m.confidence) * (0.25 if "cut_by_border" in m.flags else 1.0)
+
+
+def _measure_blob(det: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...],
+                  settings: PerceptionSettings) -> Percept | None:
+    """Measure one blob and settle its species, or None when it is not a plausible fruit."""
+    try:
+        m = measure(det, frame, priors, settings.measure)
+    except MeasurementError as exc:
+        log.debug("dropped a blob at %s: %s", det.bbox_px, exc)
+        return None
+    if not m.rotative:
+        log.debug("dropped a blob at %s: not round (rms %.4f m)", det.bbox_px, m.fit_rms_m)
+        return None
+    chosen = _species_by_size(det, m, frame, priors, settings)
+    if chosen is None:
+        log.debug("dropped a blob at %s: diameter %.4f m fits no species", det.bbox_px, m.diameter_m)
+        return None
+    if chosen.name != m.species:
+        det = dataclasses.replace(det, species=chosen.name)
+        flags = tuple(f for f in m.flags if f != "size_outside_prior")
+        m = dataclasses.replace(m, species=chosen.name, weight_kg=m.volume_m3 * chosen.density_kg_m3, flags=flags)
+    return Percept(det, m)
+
+
+def _merge_split_blobs(percepts: list[Percept], frame: Frame, priors: tuple[SpeciesPrior, ...],
+                       settings: PerceptionSettings) -> list[Percept]:
+    """One fruit split into several blobs (by a leaf, a stem or the watershed) becomes one percept.
+
+    Blobs whose fitted fruit coincide (:func:`same_fruit`) are joined pixel-wise and measured again
+    from all their pixels; if the joined blob does not measure, the best of the parts stays.
+    """
+    groups: list[list[Percept]] = []
+    for q in sorted(percepts, key=lambda q: -q.detection.area_px):
+        home = next((g for g in groups if g[0].measurement.species == q.measurement.species
+                     and same_fruit(g[0].measurement, q.measurement)), None)
+        if home is None:
+            groups.append([q])
+        else:
+            home.append(q)
+    out = []
+    for group in groups:
+        if len(group) == 1:
+            out.append(group[0])
+            continue
+        joined = _measure_blob(join_detections([q.detection for q in group]), frame, priors, settings)
+        out.append(joined if joined is not None else max(group, key=view_quality))
+    return out
+
+
+def join_detections(parts: list[Detection]) -> Detection:
+    """The union of several blobs of one species as one detection (bounding box, mask, mean score)."""
+    x0 = min(d.bbox_px[0] for d in parts)
+    y0 = min(d.bbox_px[1] for d in parts)
+    x1 = max(d.bbox_px[0] + d.bbox_px[2] for d in parts)
+    y1 = max(d.bbox_px[1] + d.bbox_px[3] for d in parts)
+    mask = np.zeros((y1 - y0, x1 - x0), dtype=bool)
+    for d in parts:
+        x, y, w, h = d.bbox_px
+        mask[y - y0:y - y0 + h, x - x0:x - x0 + w] |= d.mask
+    area = sum(d.area_px for d in parts)
+    score = sum(d.colour_score * d.area_px for d in parts) / max(area, 1)
+    return Detection(species=parts[0].species, mask=mask, bbox_px=(x0, y0, x1 - x0, y1 - y0),
+                     colour_score=float(score), cut_by_border=any(d.cut_by_border for d in parts))
 
 
 def _species_by_size(det: Detection, m: Measurement, frame: Frame, priors: tuple[SpeciesPrior, ...],

@@ -15,39 +15,19 @@ import cv2
 import numpy as np
 import pybullet as p
 
-from perception.camera import CameraModel, look_at
+from perception.camera import CameraModel
 from perception.capture import Renderer, capture_with_truth, select_renderer
 from perception.free_space import FreeSpaceSettings, approach_directions
-from perception.measure import MeasureSettings
-from perception.pipeline import Percept, PerceptionSettings, perceive_frame
-from perception.types import Frame, SpeciesPrior
+from perception.pipeline import Percept, perceive_frame
+from perception.types import Frame
 from workcell.errors import WorkcellError
 from workcell.output import write_image, write_json
 
+# species_priors, perception_settings and platform_pose live in workcell.perception_setup (the episode
+# uses them too); importing them here keeps `from workcell.commands.perceive import ...` working.
+from workcell.perception_setup import perception_settings, platform_pose, species_priors  # noqa: F401
+
 log = logging.getLogger(__name__)
-
-
-def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
-    """What the robot may know per species: colour, mean density, size range, mean aspect ratio."""
-    out = []
-    for s in scenario.species:
-        density, _ = s.density_kg_m3.expected_mean_std()
-        aspect, _ = s.aspect_ratio.expected_mean_std()
-        out.append(SpeciesPrior(s.name, tuple(float(c) for c in s.colour_rgb), float(density),
-                                float(s.diameter_m.min), float(s.diameter_m.max), float(aspect)))
-    return tuple(out)
-
-
-def perception_settings(scenario) -> PerceptionSettings:
-    """Free-space settings from the scenario: foliage that does not collide is pushable, not an obstacle."""
-    leaves = scenario.orchard.leaves
-    fs = FreeSpaceSettings(ignore_leaves=not leaves.collide, leaf_colour_rgb=tuple(leaves.colour_rgb))
-    return PerceptionSettings(measure=MeasureSettings(free_space=fs))
-
-
-def platform_pose(scenario) -> np.ndarray:
-    cam = scenario.camera.platform
-    return look_at(cam.position_m, cam.look_at_m, np.asarray(cam.up_m, dtype=float))
 
 
 # --- scoring against the truth (never fed back into estimation) ------------------------------------

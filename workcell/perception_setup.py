@@ -1,0 +1,122 @@
+"""Perception as a scenario sets it up: species priors, settings, the platform camera stack, the survey.
+
+``perception/`` knows nothing about scenarios (it must not import ``workcell``); this module is the
+seam. It turns a scenario's ``[[species]]``, ``[orchard.leaves]`` and ``[camera.platform]`` tables into
+what the robot may know before it looks, and runs the platform survey: one frame from every camera
+of the mast stack, fruit found in each, the same fruit seen by two cameras merged into its better view.
+Only pixels reach estimation; nothing here reads simulator truth.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from perception.camera import CameraModel, look_at
+from perception.capture import Renderer, capture
+from perception.free_space import FreeSpaceSettings
+from perception.measure import MeasureSettings
+from perception.pipeline import Percept, PerceptionSettings, perceive_frame, same_fruit, view_quality
+from perception.types import Frame, SpeciesPrior
+
+log = logging.getLogger(__name__)
+
+__all__ = ["Survey", "perception_settings", "platform_camera", "platform_pose", "platform_poses",
+           "species_priors", "survey", "survey_views"]
+
+
+def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
+    """What the robot may know per species: colour, mean density, size range, mean aspect ratio."""
+    out = []
+    for s in scenario.species:
+        density, _ = s.density_kg_m3.expected_mean_std()
+        aspect, _ = s.aspect_ratio.expected_mean_std()
+        out.append(SpeciesPrior(s.name, tuple(float(c) for c in s.colour_rgb), float(density),
+                                float(s.diameter_m.min), float(s.diameter_m.max), float(aspect)))
+    return tuple(out)
+
+
+def perception_settings(scenario) -> PerceptionSettings:
+    """Free-space settings from the scenario: foliage that does not collide is pushable, not an obstacle."""
+    leaves = scenario.orchard.leaves
+    fs = FreeSpaceSettings(ignore_leaves=not leaves.collide, leaf_colour_rgb=tuple(leaves.colour_rgb))
+    return PerceptionSettings(measure=MeasureSettings(free_space=fs))
+
+
+def platform_camera(scenario) -> CameraModel:
+    """The intrinsics shared by every camera of the platform stack."""
+    return CameraModel.from_config(scenario.camera.platform, "camera.platform")
+
+
+def platform_poses(scenario) -> list[np.ndarray]:
+    """``world_from_camera`` (OpenCV optical frame) of every platform camera, lowest first."""
+    cam = scenario.camera.platform
+    up = np.asarray(cam.up_m, dtype=float)
+    return [look_at(np.asarray(position, dtype=float), np.asarray(target, dtype=float), up)
+            for position, target in cam.poses()]
+
+
+def platform_pose(scenario) -> np.ndarray:
+    """The first platform camera's pose (kept for callers written before the camera stack)."""
+    poses = platform_poses(scenario)
+    if not poses:
+        raise ValueError("the scenario's [camera.platform] has no position_m / look_at_m")
+    return poses[0]
+
+
+@dataclass(frozen=True)
+class Survey:
+    """One platform survey: the frame and percepts of every camera, and the merged fruit list."""
+
+    frames: tuple[Frame, ...]
+    """One frame per camera of the stack, in :func:`platform_poses` order."""
+    per_camera: tuple[tuple[Percept, ...], ...]
+    """What each camera found on its own."""
+    merged: tuple[tuple[int, Percept], ...]
+    """Each fruit once, as (index of the camera that saw it best, its percept), nearest the mast first."""
+
+    @property
+    def percepts(self) -> list[Percept]:
+        return [q for _, q in self.merged]
+
+
+def merge_views(per_camera: list[list[Percept]] | tuple[tuple[Percept, ...], ...]) -> list[tuple[int, Percept]]:
+    """Each fruit once: percepts from different cameras whose fitted fruit coincide are one fruit.
+
+    The better view wins (:func:`perception.pipeline.view_quality`: not cut by the border, more of the
+    fruit visible, a tighter fit). Two distinct fruit cannot have centres closer than about one
+    diameter, so "coincide" is "centres within half the smaller diameter" (:func:`same_fruit`).
+    """
+    merged: list[tuple[int, Percept]] = []
+    for index, percepts in enumerate(per_camera):
+        for q in percepts:
+            twin = next((k for k, (_, o) in enumerate(merged) if same_fruit(o.measurement, q.measurement)), None)
+            if twin is None:
+                merged.append((index, q))
+            elif view_quality(q) > view_quality(merged[twin][1]):
+                merged[twin] = (index, q)
+    return merged
+
+
+def survey_views(client: int, scenario, renderer: Renderer, priors: tuple[SpeciesPrior, ...],
+                 settings: PerceptionSettings) -> Survey:
+    """Capture every platform camera, perceive each frame, merge the views (see :class:`Survey`)."""
+    camera = platform_camera(scenario)
+    frames, per_camera = [], []
+    for pose in platform_poses(scenario):
+        frame = capture(client, camera, pose, renderer)
+        frames.append(frame)
+        per_camera.append(tuple(perceive_frame(frame, priors, settings)))
+    merged = merge_views(per_camera)
+    mast = np.mean([f.world_from_camera[:3, 3] for f in frames], axis=0) if frames else np.zeros(3)
+    merged.sort(key=lambda item: float(np.linalg.norm(np.asarray(item[1].measurement.centre_world_m) - mast)))
+    log.debug("survey: %s percepts per camera, %d fruit merged", [len(q) for q in per_camera], len(merged))
+    return Survey(tuple(frames), tuple(per_camera), tuple(merged))
+
+
+def survey(client: int, scenario, renderer: Renderer, priors: tuple[SpeciesPrior, ...],
+           settings: PerceptionSettings) -> list[Percept]:
+    """Every fruit the platform camera stack sees, each once (merged across cameras), nearest the mast first."""
+    return survey_views(client, scenario, renderer, priors, settings).percepts
