@@ -204,13 +204,14 @@ def _create_object(client: int, shape: str, size_m: Sequence[float], mass_kg: fl
         vis = p.createVisualShape(p.GEOM_BOX, halfExtents=half, rgbaColor=(0.6, 0.4, 0.2, 1), physicsClientId=client)
         a, b, c = size_m
         inertia = [mass_kg * (b * b + c * c) / 12, mass_kg * (a * a + c * c) / 12, mass_kg * (a * a + b * b) / 12]
-    else:  # ellipsoid: pybullet has no ellipsoid primitive; a 16 x 12 point convex hull of one
+    else:  # ellipsoid: pybullet has no ellipsoid primitive; the convex hull of an icosphere scaled to it
+        from workcell.fruit import ellipsoid_mesh
+
         semi = np.array(size_m) / 2
-        polar, azimuth = np.meshgrid(np.linspace(0, np.pi, 12), np.linspace(0, 2 * np.pi, 16, endpoint=False))
-        points = np.stack([np.sin(polar) * np.cos(azimuth), np.sin(polar) * np.sin(azimuth), np.cos(polar)], -1)
-        vertices = (points.reshape(-1, 3) * semi).tolist()
-        col = p.createCollisionShape(p.GEOM_MESH, vertices=vertices, physicsClientId=client)
-        vis = p.createVisualShape(p.GEOM_MESH, vertices=vertices, rgbaColor=(0.9, 0.5, 0.1, 1), physicsClientId=client)
+        vertices, normals, faces = ellipsoid_mesh(semi, 3)
+        col = p.createCollisionShape(p.GEOM_MESH, vertices=vertices.tolist(), physicsClientId=client)
+        vis = p.createVisualShape(p.GEOM_MESH, vertices=vertices.tolist(), indices=faces.reshape(-1).tolist(),
+                                  normals=normals.tolist(), rgbaColor=(0.9, 0.5, 0.1, 1), physicsClientId=client)
         a, b, c = semi
         inertia = [mass_kg * (b * b + c * c) / 5, mass_kg * (a * a + c * c) / 5, mass_kg * (a * a + b * b) / 5]
     body = p.createMultiBody(baseMass=mass_kg, baseCollisionShapeIndex=col, baseVisualShapeIndex=vis,
