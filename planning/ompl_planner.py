@@ -16,6 +16,7 @@ thread while the roadmap grows.
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 import math
 import time
@@ -25,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from planning.results import PlanFailure, PlanResult
-from planning.verify import recheck_path
+from planning.verify import recheck_path, recheck_path_tcp
 
 log = logging.getLogger(__name__)
 
@@ -125,6 +126,13 @@ def _check_bounds(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[
     return np.clip(q, lower, upper), outside
 
 
+DEFAULT_RANGE_M = 0.5
+"""RRT-family extension length in the lever-arm metric (m of robot-point travel) when ``motion_step_m`` is set."""
+
+REPAIRS = 2
+"""Re-plans with half the motion step when a finished path fails the fine re-check (rare with a margin)."""
+
+
 def plan(
     start_q: Sequence[float],
     goal_q: Sequence[float],
@@ -141,18 +149,40 @@ def plan(
     try_direct: bool = True,
     lever_arms_m: Sequence[float] | None = None,
     verify_tcp_step_m: float = 0.005,
+    motion_step_m: float | None = None,
+    range_m: float | None = None,
+    window_rad: float | None = None,
+    verify_is_valid: ValidityFn | None = None,
+    tcp_position_m: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> PlanResult:
     """Plan a collision-free joint-space path from ``start_q`` to ``goal_q``.
 
-    ``resolution`` is OMPL's longest valid segment in joint space (the same units as q): motions are
-    checked at states no further apart than this (see :func:`planning.verify.joint_step_for_tcp` to
-    derive it from a TCP distance). ``time_limit_s`` bounds the solve; simplification gets its own
-    budget of the same length. ``simplify`` is ``True``/``"fast"`` (OMPL's vertex reduction and rope
-    shortcutting: most of the gain for a fraction of the checks), ``"full"`` (OMPL's whole
-    ``PathSimplifier.simplify``, incl. B-spline smoothing) or ``False``. ``max_iterations`` additionally stops the planner after that many
-    iterations (makes anytime planners reproducible). With ``try_direct`` the straight joint-space
-    motion is checked first and returned when free. When ``lever_arms_m`` is given every returned
-    path is re-checked so the TCP moves at most ``verify_tcp_step_m`` between checked states.
+    Motion checking, two ways:
+
+    - ``resolution`` (the default way) is OMPL's longest valid segment in joint space (the units of q):
+      motions are checked at states no further apart than this.
+    - ``motion_step_m`` with ``lever_arms_m``: OMPL plans in the lever-arm metric (coordinate j scaled
+      by ``lever_arms_m[j]``, so distances are metres of robot-point travel and the 2.6 m lift does not
+      dominate), and a motion is checked at states between which no robot point moves more than
+      ``motion_step_m`` (bound: ``sum_j lever_arm_j * |dq_j|``), in bisection order. With a checker that
+      keeps a clearance ``m`` this is conservative for ``motion_step_m <= 2 m``. ``range_m`` is then the
+      RRT extension length in that metric (default :data:`DEFAULT_RANGE_M`).
+
+    ``window_rad`` narrows, for planning only, each joint whose limits span more than a full turn to
+    ``[min(start, goal) - window_rad, max(start, goal) + window_rad]`` (the +-2 pi wrists): a reach never
+    needs the wrist to wind an extra turn, and the sampler then wastes no time there.
+
+    ``time_limit_s`` bounds the solve; simplification gets its own budget of the same length. ``simplify`` is
+    ``True``/``"fast"`` (vertex reduction and rope shortcutting), ``"full"`` (OMPL's whole
+    ``PathSimplifier.simplify``) or ``False``. ``max_iterations`` additionally stops the planner after that
+    many iterations (makes anytime planners reproducible). With ``try_direct`` the straight joint-space motion
+    is checked first and returned when free.
+
+    Re-check: when ``tcp_position_m`` (FK of the TCP) is given, every returned path is re-checked by bisection
+    until consecutive checked states put the TCP at most ``verify_tcp_step_m`` apart; else, when
+    ``lever_arms_m`` is given, at the lever-arm bound of that step. The re-check uses ``verify_is_valid``
+    (e.g. the checker without its margin; default ``is_valid``). A path that fails it is re-planned with half
+    the motion step (at most :data:`REPAIRS` times, within the time limit) before ``PATH_INVALID``.
 
     Never raises for a bad request or an infeasible problem: returns ``PlanResult(ok=False, ...)``.
     """
@@ -170,7 +200,10 @@ def plan(
         if name is None:
             raise ValueError(f"unknown planner {planner!r}; choose one of {', '.join(PLANNERS)}")
         for value, what in ((time_limit_s, "time_limit_s"), (resolution, "resolution"),
-                            (verify_tcp_step_m, "verify_tcp_step_m")):
+                            (verify_tcp_step_m, "verify_tcp_step_m"), (motion_step_m, "motion_step_m"),
+                            (range_m, "range_m"), (window_rad, "window_rad")):
+            if value is None and what in ("motion_step_m", "range_m", "window_rad"):
+                continue
             if not (isinstance(value, int | float) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{what} must be a positive finite number, got {value!r}")
         if simplify not in SIMPLIFY_MODES:
@@ -178,14 +211,30 @@ def plan(
         if max_iterations is not None and (not isinstance(max_iterations, int) or max_iterations < 1):
             raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
         arms = None if lever_arms_m is None else _as_vector(lever_arms_m, dof, "lever_arms_m")
+        if arms is not None and np.any(arms <= 0):
+            raise ValueError("every lever arm must be positive")
+        if motion_step_m is not None and arms is None:
+            raise ValueError("motion_step_m needs lever_arms_m")
     except (TypeError, ValueError) as exc:
         dof_guess = int(np.size(start_q)) if np.ndim(start_q) == 1 else 0
         return PlanResult.failed(PlanFailure.INVALID_INPUT, str(exc), label, dof_guess,
                                  time.perf_counter() - t0)
 
-    def failed(failure: PlanFailure, reason: str, checks: int = 0, status: str = "") -> PlanResult:
+    guard = _GuardedValidity(is_valid)
+    verifier = guard if verify_is_valid is None else _GuardedValidity(verify_is_valid)
+
+    def checks() -> int:
+        return guard.calls + (verifier.calls if verifier is not guard else 0)
+
+    def failed(failure: PlanFailure, reason: str, status: str = "") -> PlanResult:
         log.debug("plan %s failed: %s (%s)", label, failure.value, reason)
-        return PlanResult.failed(failure, reason, label, dof, time.perf_counter() - t0, checks, status)
+        return PlanResult.failed(failure, reason, label, dof, time.perf_counter() - t0, checks(), status)
+
+    def checker_error() -> PlanResult | None:
+        for g in (guard, verifier):
+            if g.error is not None:
+                return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {g.error!r}")
+        return None
 
     start_v, start_out = _check_bounds(start_v, lower_v, upper_v)
     if start_out:
@@ -194,43 +243,88 @@ def plan(
     if goal_out:
         return failed(PlanFailure.GOAL_OUT_OF_BOUNDS, f"goal outside the joint limits at joints {goal_out}")
 
-    guard = _GuardedValidity(is_valid)
     if not guard(start_v):
-        if guard.error is not None:
-            return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls)
-        return failed(PlanFailure.START_IN_COLLISION, "the start configuration is in collision", guard.calls)
+        return checker_error() or failed(PlanFailure.START_IN_COLLISION, "the start configuration is in collision")
     if not guard(goal_v):
-        if guard.error is not None:
-            return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls)
-        return failed(PlanFailure.GOAL_IN_COLLISION, "the goal configuration is in collision", guard.calls)
+        return checker_error() or failed(PlanFailure.GOAL_IN_COLLISION, "the goal configuration is in collision")
 
-    ompl_level = "LOG_DEBUG" if log.isEnabledFor(logging.DEBUG) else "LOG_ERROR"
-    with _ompl_log_level(ompl_level):
-        solved = _solve(start_v, goal_v, guard, lower_v, upper_v, PLANNERS[name], time_limit_s, resolution,
-                        simplify, seed, max_iterations, try_direct)
-    if guard.error is not None:
-        return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls,
-                      solved.status)
-    if solved.path_q is None:
-        return failed(PlanFailure.TIMEOUT, f"{label} found no exact solution within {time_limit_s:g} s"
-                      + (f" / {max_iterations} iterations" if max_iterations else "")
-                      + f" ({solved.status})", guard.calls, solved.status)
+    plan_lower, plan_upper = _planning_bounds(start_v, goal_v, lower_v, upper_v, window_rad)
+    deadline = t0 + time_limit_s
+    step = motion_step_m
+    simplify_time_s = 0.0
+    failure_text = ""
+    for attempt in range(1 + (REPAIRS if step is not None else 0)):
+        budget_s = time_limit_s if attempt == 0 else deadline - time.perf_counter()
+        if budget_s <= 0:
+            break
+        problem = _Problem(start_v, goal_v, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
+                           None if step is None else arms, step,
+                           (range_m or DEFAULT_RANGE_M) if step is not None else None, simplify,
+                           seed + attempt, max_iterations, try_direct)
+        ompl_level = "LOG_DEBUG" if log.isEnabledFor(logging.DEBUG) else "LOG_ERROR"
+        with _ompl_log_level(ompl_level):
+            solved = _solve(problem, guard)
+        simplify_time_s += solved.simplify_time_s
+        if (err := checker_error()) is not None:
+            return err
+        if solved.path_q is None:
+            if attempt == 0:
+                return failed(PlanFailure.TIMEOUT, f"{label} found no exact solution within {time_limit_s:g} s"
+                              + (f" / {max_iterations} iterations" if max_iterations else "")
+                              + f" ({solved.status})", solved.status)
+            break
+        path_q = solved.path_q
+        path_q[0], path_q[-1] = start_v, goal_v  # exact endpoints (OMPL copies them; keep them bit-exact)
+        check = None
+        if tcp_position_m is not None:
+            check = recheck_path_tcp(path_q, verifier, tcp_position_m, verify_tcp_step_m)
+        elif arms is not None:
+            check = recheck_path(path_q, verifier, arms, verify_tcp_step_m)
+        if (err := checker_error()) is not None:
+            return err
+        if check is None or check.ok:
+            return PlanResult(
+                ok=True, path_q=path_q, failure=None, reason="", planning_time_s=time.perf_counter() - t0,
+                planner=label, path_length=_length(path_q), simplify_time_s=simplify_time_s,
+                raw_path_length=solved.raw_length, validity_checks=checks(), status=solved.status,
+            )
+        failure_text = (f"path segment {check.segment_index} collides when re-checked at "
+                        f"{verify_tcp_step_m * 1000:g} mm TCP resolution")
+        log.debug("%s (attempt %d)", failure_text, attempt)
+        if step is None:
+            break
+        step = step / 2
+    return failed(PlanFailure.PATH_INVALID, failure_text or f"no path passed the re-check within {time_limit_s:g} s")
 
-    path_q = solved.path_q
-    path_q[0], path_q[-1] = start_v, goal_v  # exact endpoints (OMPL copies them; keep them bit-exact)
-    if arms is not None:
-        check = recheck_path(path_q, guard, arms, verify_tcp_step_m)
-        if guard.error is not None:
-            return failed(PlanFailure.CHECKER_ERROR, f"validity function raised: {guard.error!r}", guard.calls)
-        if not check.ok:
-            return failed(PlanFailure.PATH_INVALID,
-                          f"path segment {check.segment_index} collides when re-checked at "
-                          f"{verify_tcp_step_m * 1000:g} mm TCP resolution", guard.calls, solved.status)
-    return PlanResult(
-        ok=True, path_q=path_q, failure=None, reason="", planning_time_s=time.perf_counter() - t0,
-        planner=label, path_length=_length(path_q), simplify_time_s=solved.simplify_time_s,
-        raw_path_length=solved.raw_length, validity_checks=guard.calls, status=solved.status,
-    )
+
+def _planning_bounds(start_v: np.ndarray, goal_v: np.ndarray, lower_v: np.ndarray, upper_v: np.ndarray,
+                     window_rad: float | None) -> tuple[np.ndarray, np.ndarray]:
+    """The limits OMPL samples in: the joint limits, narrowed around start and goal for multi-turn joints."""
+    if window_rad is None:
+        return lower_v, upper_v
+    multi_turn = (upper_v - lower_v) > 2 * math.pi + 1e-6
+    lo = np.where(multi_turn, np.maximum(lower_v, np.minimum(start_v, goal_v) - window_rad), lower_v)
+    hi = np.where(multi_turn, np.minimum(upper_v, np.maximum(start_v, goal_v) + window_rad), upper_v)
+    return lo, hi
+
+
+@dataclass(frozen=True)
+class _Problem:
+    start_v: np.ndarray
+    goal_v: np.ndarray
+    lower_v: np.ndarray
+    upper_v: np.ndarray
+    info: PlannerInfo
+    time_limit_s: float
+    resolution: float
+    scale: np.ndarray | None
+    """Lever arms: OMPL's coordinate j is ``scale[j] * q[j]`` (None: plain joint space)."""
+    motion_step_m: float | None
+    range_m: float | None
+    simplify: bool | str
+    seed: int
+    max_iterations: int | None
+    try_direct: bool
 
 
 @dataclass(frozen=True)
@@ -245,65 +339,115 @@ def _length(path_q: np.ndarray) -> float:
     return float(np.sum(np.linalg.norm(np.diff(path_q, axis=0), axis=1))) if len(path_q) > 1 else 0.0
 
 
-def _solve(
-    start_v: np.ndarray, goal_v: np.ndarray, guard: _GuardedValidity, lower_v: np.ndarray, upper_v: np.ndarray,
-    info: PlannerInfo, time_limit_s: float, resolution: float, simplify: bool | str, seed: int,
-    max_iterations: int | None, try_direct: bool,
-) -> _Solved:
+@functools.lru_cache(maxsize=512)
+def bisection_fractions(n: int) -> np.ndarray:
+    """The interior fractions k/n (k = 1..n-1) in bisection order: the middle first, then the quarters..."""
+    order: list[int] = []
+    queue = [(1, n - 1)]
+    while queue:
+        lo, hi = queue.pop(0)
+        if lo > hi:
+            continue
+        mid = (lo + hi) // 2
+        order.append(mid)
+        queue.append((lo, mid - 1))
+        queue.append((mid + 1, hi))
+    fractions = np.array(order, dtype=float) / n
+    fractions.setflags(write=False)
+    return fractions
+
+
+def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable[[np.ndarray], bool]):
+    """An OMPL motion validator: checks so no robot point moves more than ``step`` between checked states.
+
+    In the lever-arm-scaled coordinates the bound ``sum_j r_j |dq_j|`` is the L1 norm of the difference.
+    ``s1`` is valid by OMPL's contract; ``s2`` is checked first, then the interior in bisection order.
+    """
+
+    class LeverArmMotionValidator(ob.MotionValidator):
+        def checkMotion(self, s1, s2, *last_valid):  # noqa: N802 (OMPL's name)
+            if last_valid:
+                raise NotImplementedError("checkMotion with lastValid is not provided")
+            a = np.fromiter((s1[j] for j in range(dof)), float, dof)
+            b = np.fromiter((s2[j] for j in range(dof)), float, dof)
+            if not valid_x(b):
+                return False
+            d = b - a
+            n = math.ceil(float(np.sum(np.abs(d))) / step)
+            for f in bisection_fractions(max(n, 1)):
+                if not valid_x(a + d * f):
+                    return False
+            return True
+
+    return LeverArmMotionValidator(si)
+
+
+def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
     """Build the OMPL problem, solve, simplify. Every OMPL object is local to this call."""
     from ompl import base as ob
     from ompl import geometric as og
     from ompl import util as ou
 
-    dof = start_v.shape[0]
+    pr = problem
+    dof = pr.start_v.shape[0]
+    scale = np.ones(dof) if pr.scale is None else pr.scale
     with _ompl_log_level("LOG_NONE"):  # reseeding after first use makes OMPL log an error; we mean it
-        ou.RNG.setSeed(ompl_seed(seed))
+        ou.RNG.setSeed(ompl_seed(pr.seed))
 
     space = ob.RealVectorStateSpace(dof)
     bounds = ob.RealVectorBounds(dof)
     for j in range(dof):
-        bounds.setLow(j, float(lower_v[j]))
-        bounds.setHigh(j, float(upper_v[j]))
+        bounds.setLow(j, float(pr.lower_v[j] * scale[j]))
+        bounds.setHigh(j, float(pr.upper_v[j] * scale[j]))
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
-    si.setStateValidityChecker(lambda state: guard(np.fromiter((state[j] for j in range(dof)), float, dof)))
-    si.setStateValidityCheckingResolution(min(1.0, resolution / space.getMaximumExtent()))
+
+    def valid_x(x: np.ndarray) -> bool:
+        return guard(x / scale)
+
+    si.setStateValidityChecker(lambda state: valid_x(np.fromiter((state[j] for j in range(dof)), float, dof)))
+    if pr.motion_step_m is not None:
+        si.setStateValidityCheckingResolution(min(1.0, pr.motion_step_m / space.getMaximumExtent()))
+        si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, valid_x))
+    else:
+        si.setStateValidityCheckingResolution(min(1.0, pr.resolution / space.getMaximumExtent()))
     si.setup()
 
     start = si.allocState()
     goal = si.allocState()
     for j in range(dof):
-        start[j] = float(start_v[j])
-        goal[j] = float(goal_v[j])
+        start[j] = float(pr.start_v[j] * scale[j])
+        goal[j] = float(pr.goal_v[j] * scale[j])
 
-    if try_direct and si.checkMotion(start, goal):
-        path = np.stack([start_v, goal_v])
+    if pr.try_direct and si.checkMotion(start, goal):
+        path = np.stack([pr.start_v, pr.goal_v])
         return _Solved(path, _length(path), 0.0, "Direct motion valid")
 
     ss = og.SimpleSetup(si)
     ss.setStartAndGoalStates(start, goal)
-    planner = getattr(og, info.ompl_class)(si)
+    planner = getattr(og, pr.info.ompl_class)(si)
+    if pr.range_m is not None and hasattr(planner, "setRange"):
+        planner.setRange(float(pr.range_m))
     ss.setPlanner(planner)
 
-    if info.threaded:
+    if pr.info.threaded:
         # PRM checks for a solution in a second OMPL thread; a Python termination callback would
         # need the GIL there while solve() holds it (deadlock), so PRM gets OMPL's own timer.
-        ptc = ob.timedPlannerTerminationCondition(time_limit_s)
+        ptc = ob.timedPlannerTerminationCondition(pr.time_limit_s)
     else:
-        ptc = _budget_condition(ob, time_limit_s, max_iterations, guard)
+        ptc = _budget_condition(ob, pr.time_limit_s, pr.max_iterations, guard)
     status = ss.solve(ptc)
     status_text = status.asString()
     if guard.error is not None or not ss.haveExactSolutionPath():
         return _Solved(None, float("nan"), 0.0, status_text)
 
     path = og.PathGeometric(ss.getSolutionPath())
-    raw_length = path.length()
     simplify_time_s = 0.0
-    if simplify:
+    if pr.simplify:
         ts = time.perf_counter()
         simplifier = og.PathSimplifier(si)
-        budget = _budget_condition(ob, time_limit_s, None, guard)
-        if simplify == "full":
+        budget = _budget_condition(ob, pr.time_limit_s, None, guard)
+        if pr.simplify == "full":
             simplifier.simplify(path, budget)
         else:
             simplifier.reduceVertices(path)
@@ -313,8 +457,10 @@ def _solve(
                 simplifier.reduceVertices(path)
         simplify_time_s = time.perf_counter() - ts
     states = path.getStates()
-    path_q = np.array([[s[j] for j in range(dof)] for s in states], dtype=float)
-    return _Solved(path_q, raw_length, simplify_time_s, status_text)
+    path_q = np.array([[s[j] for j in range(dof)] for s in states], dtype=float) / scale
+    raw = og.PathGeometric(ss.getSolutionPath()).getStates()
+    raw_q = np.array([[s[j] for j in range(dof)] for s in raw], dtype=float) / scale
+    return _Solved(path_q, _length(raw_q), simplify_time_s, status_text)
 
 
 def _budget_condition(ob, time_limit_s: float, max_iterations: int | None, guard: _GuardedValidity):

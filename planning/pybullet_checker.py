@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -30,6 +31,9 @@ log = logging.getLogger(__name__)
 
 PARK_OFFSET_M = np.array([0.0, 0.0, 500.0])
 """Where the twin waits between checks, relative to the robot's base: far outside every camera."""
+
+DEFAULT_MOTION_STEP_M = 0.01
+"""Robot-point travel between checked states when planning (see :meth:`CollisionChecker.plan_options`)."""
 
 
 @dataclass(frozen=True)
@@ -118,6 +122,10 @@ class CollisionChecker:
         self._parents = parents
         self._ignored_self = self._ignored_self_pairs(disabled_pairs, parents)
 
+        # pairs that never count are not computed at all (the hand's links overlap all the time)
+        for pair in self._ignored_self:
+            a, b = tuple(pair)
+            p.setCollisionFilterPair(self.twin_id, self.twin_id, a, b, 0, physicsClientId=client)
         # the twin never collides with the real robot, never shows in a picture, and holds still
         for a in range(-1, n):
             p.changeVisualShape(self.twin_id, a, rgbaColor=(0, 0, 0, 0), physicsClientId=client)
@@ -126,11 +134,14 @@ class CollisionChecker:
         # copy every non-arm joint (the hand's preshape) from the real robot, then freeze the twin
         movable = [j for j in range(n) if infos[j][2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
         self._arm_dof_slots = [movable.index(j) for j in self._arm_joints]  # positions in IK's output
-        real_states = p.getJointStates(self._robot_id, movable, physicsClientId=client)
-        for j, state in zip(movable, real_states, strict=True):
-            p.resetJointState(self.twin_id, j, state[0], 0.0, physicsClientId=client)
+        self._hand_joints = [j for j in movable if j not in set(self._arm_joints)]
+        self.sync_hand()
         p.setJointMotorControlArray(self.twin_id, movable, p.VELOCITY_CONTROL, targetVelocities=[0.0] * len(movable),
                                     forces=[1e6] * len(movable), physicsClientId=client)
+        self._hand_links = frozenset(link for link in self._link_names if self._rigid_root(link) == self._arm_joints[-1])
+        self._attached_id: int | None = None
+        self._lever_arms: np.ndarray | None = None
+        self._attached_radius_m = 0.0
         self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
                                                                 physicsClientId=client)])
 
@@ -157,11 +168,67 @@ class CollisionChecker:
                     ignored.add(frozenset((a, b)))
         return frozenset(ignored)
 
+    def _rigid_root(self, link: int) -> int:
+        """The nearest arm joint at or above ``link`` (-1: the base): links with the same root never move apart."""
+        arm = set(self._arm_joints)
+        while link != -1 and link not in arm:
+            link = self._parents[link]
+        return link
+
+    # --- keeping the twin like the robot ------------------------------------------------------------------
+
+    def sync_hand(self) -> None:
+        """Copy the real robot's current hand joint positions (preshape, closure) into the twin.
+
+        Call it after the hand moved, so one checker can live across a pick (approach with the hand open,
+        transport with it closed) instead of being rebuilt.
+        """
+        if not self._hand_joints:
+            return
+        states = p.getJointStates(self._robot_id, self._hand_joints, physicsClientId=self.client)
+        p.resetJointStatesMultiDof(self.twin_id, self._hand_joints, [[s[0]] for s in states],
+                                   physicsClientId=self.client)
+
+    def attach_sphere(self, radius_m: float, tcp_offset_m: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
+        """Carry a sphere (the fruit held in the hand) at ``tcp_offset_m`` in the TCP frame in every check.
+
+        Its contacts with obstacles count like the robot's; contacts with the hand and the robot do not.
+        The real fruit body should be in ``allowed_body_ids``. Replaces a previously attached sphere.
+        """
+        if not (np.isfinite(radius_m) and radius_m > 0):
+            raise ValueError(f"radius_m must be positive, got {radius_m!r}")
+        self.detach()
+        shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(radius_m), physicsClientId=self.client)
+        self._attached_id = p.createMultiBody(0.0, shape, basePosition=(self._base_pos + PARK_OFFSET_M).tolist(),
+                                              physicsClientId=self.client)
+        self._attached_radius_m = float(radius_m)
+        self._attached_offset = np.asarray(tcp_offset_m, dtype=float)
+        for link in range(-1, p.getNumJoints(self._robot_id, physicsClientId=self.client)):
+            p.setCollisionFilterPair(self._attached_id, self._robot_id, -1, link, 0, physicsClientId=self.client)
+        for link in self._hand_links:
+            p.setCollisionFilterPair(self._attached_id, self.twin_id, -1, link, 0, physicsClientId=self.client)
+
+    def detach(self) -> None:
+        """Stop carrying the attached sphere (no-op when none)."""
+        if self._attached_id is not None and p.isConnected(physicsClientId=self.client):
+            p.removeBody(self._attached_id, physicsClientId=self.client)
+        self._attached_id = None
+
+    def _place_attached(self) -> None:
+        pos, orn = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
+                                  physicsClientId=self.client)[4:6]
+        world, _ = p.multiplyTransforms(pos, orn, self._attached_offset.tolist(), (0, 0, 0, 1),
+                                        physicsClientId=self.client)
+        p.resetBasePositionAndOrientation(self._attached_id, world, (0, 0, 0, 1), physicsClientId=self.client)
+
     # --- the twin's pose ---------------------------------------------------------------------------------
 
     def _place(self, active: bool) -> None:
         pos = self._base_pos if active else self._base_pos + PARK_OFFSET_M
         p.resetBasePositionAndOrientation(self.twin_id, pos.tolist(), self._base_orn, physicsClientId=self.client)
+        if self._attached_id is not None and not active:
+            p.resetBasePositionAndOrientation(self._attached_id, (self._base_pos + PARK_OFFSET_M).tolist(),
+                                              (0, 0, 0, 1), physicsClientId=self.client)
 
     @contextlib.contextmanager
     def session(self) -> Iterator[CollisionChecker]:
@@ -227,12 +294,22 @@ class CollisionChecker:
         self.checks += 1
         with self.session():
             self.set_twin_q(q)
+            if self._attached_id is not None:
+                self._place_attached()
             p.performCollisionDetection(physicsClientId=self.client)
-            raw = p.getContactPoints(bodyA=self.twin_id, physicsClientId=self.client)
-            for r in raw:
+            for r in p.getContactPoints(bodyA=self.twin_id, physicsClientId=self.client):
                 if r[8] < margin_m and self._counted(Contact(r), margin_m):
                     return False
+            if self._attached_id is not None:
+                for r in p.getContactPoints(bodyA=self._attached_id, physicsClientId=self.client):
+                    if r[8] < margin_m and self._counted_attached(int(r[2])):
+                        return False
         return True
+
+    def _counted_attached(self, body_b: int) -> bool:
+        if body_b in (self.twin_id, self._robot_id) or body_b in self.allowed_body_ids:
+            return False
+        return self.obstacle_body_ids is None or body_b in self.obstacle_body_ids
 
     # --- kinematics on the twin (no effect on the real robot) ----------------------------------------
 
@@ -259,33 +336,45 @@ class CollisionChecker:
     def lever_arms_m(self) -> np.ndarray:
         """Per arm joint, an upper bound of the distance from its axis to any point of the links it moves.
 
-        Sum of the (rigid) distances between consecutive joint origins from the joint down to each
-        link, plus that link's collision bounding radius; maximised over the links downstream.
-        Prismatic joints get 1 (they move every downstream point by exactly their own travel).
+        Between two arm joints the links are rigid, so the distance from one arm joint's origin to the next
+        is a constant; a point of link ``l`` is at most (the sum of those constant hops from joint ``j``
+        down to ``l``'s nearest arm joint) + (the radius of ``l``'s collision geometry about that joint)
+        from joint ``j``, in every configuration. Maximised over the downstream links (the hand at its
+        current shape). Prismatic joints get 1 (they move every downstream point by their own travel).
         """
         with self.session():
-            self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
-            n = p.getNumJoints(self.twin_id, physicsClientId=self.client)
-            states = [p.getLinkState(self.twin_id, j, computeForwardKinematics=True, physicsClientId=self.client)
-                      for j in range(n)]
+            return self._lever_arms_here()
+
+    def _lever_arms_here(self) -> np.ndarray:
+        self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
+        n = p.getNumJoints(self.twin_id, physicsClientId=self.client)
+        states = [p.getLinkState(self.twin_id, j, computeForwardKinematics=True, physicsClientId=self.client)
+                  for j in range(n)]
         origin = {j: np.array(states[j][4]) for j in range(n)}
-        radius = {}
-        for j in range(n):
-            shapes = p.getCollisionShapeData(self.twin_id, j, physicsClientId=self.client)
-            com_offset = float(np.linalg.norm(np.array(states[j][0]) - origin[j]))
-            r = 0.0
-            for s in shapes:
-                dims = np.asarray(s[3], dtype=float)
-                local = com_offset + float(np.linalg.norm(s[5]))
-                if s[2] == p.GEOM_BOX:
-                    r = max(r, local + float(np.linalg.norm(dims / 2)))
-                elif s[2] == p.GEOM_CYLINDER:  # dims: length, radius
-                    r = max(r, local + float(np.hypot(dims[1], dims[0] / 2)))
-                elif s[2] == p.GEOM_CAPSULE:
-                    r = max(r, local + float(dims[0] / 2 + dims[1]))
-                else:
-                    r = max(r, local + float(np.max(dims)))
-            radius[j] = r
+
+        def reach_about(link: int, point: np.ndarray) -> float:
+            """The farthest any collision shape of ``link`` reaches from ``point`` (bounding spheres)."""
+            com_pos, com_orn = states[link][0], states[link][1]
+            far = 0.0
+            for shape in p.getCollisionShapeData(self.twin_id, link, physicsClientId=self.client):
+                dims = np.asarray(shape[3], dtype=float)
+                centre = np.array(p.multiplyTransforms(com_pos, com_orn, shape[5], shape[6],
+                                                       physicsClientId=self.client)[0])
+                if shape[2] == p.GEOM_BOX:
+                    r = float(np.linalg.norm(dims / 2))
+                elif shape[2] == p.GEOM_CYLINDER:  # dims: length, radius
+                    r = float(np.hypot(dims[1], dims[0] / 2))
+                elif shape[2] == p.GEOM_CAPSULE:
+                    r = float(dims[0] / 2 + dims[1])
+                elif shape[2] == p.GEOM_SPHERE:
+                    r = float(dims[0])
+                else:  # meshes: their extent is not in the shape data; take the link's AABB
+                    lo, hi = p.getAABB(self.twin_id, link, physicsClientId=self.client)
+                    centre, r = (np.array(lo) + np.array(hi)) / 2, float(np.linalg.norm(np.subtract(hi, lo)) / 2)
+                far = max(far, float(np.linalg.norm(centre - point)) + r)
+            return far
+
+        arm_set = set(self._arm_joints)
         arms = np.zeros(self._dof)
         for k, joint in enumerate(self._arm_joints):
             if p.getJointInfo(self.twin_id, joint, physicsClientId=self.client)[2] == p.JOINT_PRISMATIC:
@@ -293,24 +382,45 @@ class CollisionChecker:
                 continue
             best = 0.0
             for link in range(n):
-                chain, cur = 0.0, link
-                path = []
+                hops, cur = [], link
                 while cur != -1 and cur != joint:
-                    path.append(cur)
+                    if cur in arm_set:
+                        hops.append(cur)
                     cur = self._parents[cur]
                 if cur != joint:
                     continue  # not downstream of this joint
-                nodes = [joint, *reversed(path)]
-                chain = sum(float(np.linalg.norm(origin[b] - origin[a])) for a, b in zip(nodes[:-1], nodes[1:],
-                                                                                          strict=True))
-                best = max(best, chain + radius[link])
+                chain = [joint, *reversed(hops)]
+                length = sum(float(np.linalg.norm(origin[c1] - origin[c0])) for c0, c1 in zip(chain[:-1], chain[1:],
+                                                                                               strict=True))
+                best = max(best, length + reach_about(link, origin[chain[-1]]))
             arms[k] = best
         return arms
+
+    def tcp_position_m(self, q: Sequence[float]) -> np.ndarray:
+        """World TCP position (m) at arm configuration ``q`` (for the fine path re-check)."""
+        return self.tcp_pose(q)[0]
+
+    def plan_options(self, motion_step_m: float = DEFAULT_MOTION_STEP_M, window_rad: float | None = math.pi,
+                     verify_tcp_step_m: float = 0.005) -> dict[str, Any]:
+        """Keyword arguments for :func:`planning.plan` that fit this checker.
+
+        ``plan(start, goal, checker.is_valid, checker.lower, checker.upper, **checker.plan_options())``
+        plans in the lever-arm metric, checks motions so no robot point moves more than ``motion_step_m``
+        between checked states (1 cm: less than the thinnest wood, the 12 mm spurs, so no link can step
+        across a branch), and re-checks the result without margin so the TCP moves at most
+        ``verify_tcp_step_m`` between checked states.
+        """
+        if self._lever_arms is None:
+            self._lever_arms = self.lever_arms_m()
+        return {"lever_arms_m": self._lever_arms, "motion_step_m": motion_step_m, "window_rad": window_rad,
+                "verify_is_valid": self.is_valid_exact, "tcp_position_m": self.tcp_position_m,
+                "verify_tcp_step_m": verify_tcp_step_m}
 
     # --- lifetime ----------------------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Remove the twin from the world."""
+        """Remove the twin (and an attached sphere) from the world."""
+        self.detach()
         if self.twin_id is not None and p.isConnected(physicsClientId=self.client):
             p.removeBody(self.twin_id, physicsClientId=self.client)
         self.twin_id = None

@@ -11,6 +11,7 @@ re-checked without the safety margin at 5 mm TCP resolution.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from dataclasses import dataclass
 
@@ -22,10 +23,12 @@ log = logging.getLogger(__name__)
 
 STANDOFF_M = (0.08, 0.10)
 """Pre-grasp distance from the fruit's surface along the approach axis."""
-MARGIN_M = 0.005
-"""Planner safety margin (the exact re-check uses none)."""
-JOINT_RESOLUTION = 0.01
-"""OMPL's longest valid segment in joint space (rad; m for the lift): ~1 cm of TCP travel at 1 m reach."""
+MARGIN_M = 0.0
+"""Checker margin. Bullet's collision pass reports penetrations only, so a positive margin has no effect."""
+MOTION_STEP_M = 0.01
+"""Largest robot-point travel between two checked states while planning (less than the 12 mm spurs)."""
+WINDOW_RAD = math.pi
+"""Multi-turn wrist joints are sampled within a half turn beyond start and goal."""
 VERIFY_STEP_M = 0.005
 
 
@@ -85,6 +88,7 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         obstacles = tuple(scene.obstacle_body_ids()) + tuple(scene.fruit_body_ids())
         checker = CollisionChecker(client, robot, obstacles, disabled_collision_pairs(robot.spec.srdf_path),
                                    margin_m=MARGIN_M)
+        options = checker.plan_options(MOTION_STEP_M, WINDOW_RAD, VERIFY_STEP_M)
         with checker.session():
             query_list, tried = generate_queries(scene, checker, queries, rng)
             results = {}
@@ -92,16 +96,17 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
             for name in planners:
                 per = []
                 bench_runs = PlannerRuns(name=name.replace("*", "star"), settings={
-                    "resolution": repr(JOINT_RESOLUTION), "margin_m": repr(MARGIN_M),
+                    "motion_step_m": repr(MOTION_STEP_M), "window_rad": repr(WINDOW_RAD),
                     "time_limit_s": repr(time_limit_s), "simplify": "fast"})
                 for q in query_list:
-                    r = plan(q.start_q, q.goal_q, checker.is_valid, robot.arm_lower, robot.arm_upper, planner=name,
-                             time_limit_s=time_limit_s, resolution=JOINT_RESOLUTION, simplify=True,
-                             seed=seed * 100003 + q.index)
+                    r = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, planner=name,
+                             time_limit_s=time_limit_s, simplify=True, seed=seed * 100003 + q.index,
+                             **options)
+                    # plan() re-checked the path (5 mm TCP steps, no margin); an independent count here
                     verified, verify_checks = False, 0
                     if r.ok:
-                        check = recheck_path_tcp(r.path_q, checker.is_valid_exact,
-                                                 lambda qq: checker.tcp_pose(qq)[0], VERIFY_STEP_M)
+                        check = recheck_path_tcp(r.path_q, checker.is_valid_exact, checker.tcp_position_m,
+                                                 VERIFY_STEP_M)
                         verified, verify_checks = check.ok, check.checks
                     per.append((q, r, verified))
                     bench_runs.runs.append({
@@ -151,13 +156,13 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         "queries": first["queries"], "solved": first["solved"], "time_s_median": first["time_s_median"],
         "time_s_p90": first["time_s_p90"], "path_length_median": first["path_length_median"],
         "fruit_tried": tried, "planners": per_planner,
-        "settings": {"joint_resolution": JOINT_RESOLUTION, "margin_m": MARGIN_M, "verify_step_m": VERIFY_STEP_M,
+        "settings": {"motion_step_m": MOTION_STEP_M, "window_rad": WINDOW_RAD, "margin_m": MARGIN_M, "verify_step_m": VERIFY_STEP_M,
                      "standoff_m": list(STANDOFF_M)},
         "total_time_s": total,
     }
     setup = (f"workcell plan-bench {scenario.name} --queries {queries} --seed {seed}: reach queries to "
-             f"pre-grasp poses 8-10 cm in front of fruit; 7-dof lift + UR5e-class arm; joint resolution "
-             f"{JOINT_RESOLUTION}, margin {MARGIN_M} m, paths re-checked at {VERIFY_STEP_M} m TCP steps")
+             f"pre-grasp poses 8-10 cm in front of fruit; 7-dof lift + UR5e-class arm; motion step "
+             f"{MOTION_STEP_M} m of robot-point travel in the lever-arm metric, paths re-checked at {VERIFY_STEP_M} m TCP steps")
     return doc, runs, setup, total
 
 
