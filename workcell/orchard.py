@@ -27,7 +27,7 @@ from workcell.fruit import unit_sphere_obj_path
 from workcell.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
 
 SPUR_RADIUS_M = 0.006
-MAX_SPUR_LENGTH_M = 0.35
+MAX_SPUR_LENGTH_M = 0.45
 LEAF_MESH_SUBDIVISIONS = 1
 LEAVES_PER_BODY = 100  # visual shapes per leaf body
 
@@ -47,6 +47,11 @@ class TreeGeometry:
     leaf_centres: list[np.ndarray] = field(default_factory=list)
     leaf_semi_axes: list[np.ndarray] = field(default_factory=list)
     leaf_orientations: list[tuple[float, float, float, float]] = field(default_factory=list)
+
+    def add_leaf(self, centre: np.ndarray, semi_axes: np.ndarray, quat_xyzw: tuple[float, float, float, float]) -> None:
+        self.leaf_centres.append(np.asarray(centre, float))
+        self.leaf_semi_axes.append(np.asarray(semi_axes, float))
+        self.leaf_orientations.append(quat_xyzw)
 
     def add_segment(self, a: np.ndarray, b: np.ndarray, radius_m: float) -> None:
         self.seg_a.append(np.asarray(a, float))
@@ -149,7 +154,7 @@ def round_canopy_tree(cfg: RoundCanopyConfig, rng: np.random.Generator) -> TreeG
         d = np.array([math.cos(az) * math.cos(el), math.sin(az) * math.cos(el), math.sin(el)])
         tip = centre + 0.55 * cfg.crown_radius_m * d
         tree.add_segment(fork, tip, limb_r)
-        for _ in range(7):  # secondary branches out toward the shell, where the fruit hang
+        for _ in range(9):  # secondary branches out toward the shell, where the fruit hang
             az2 = az + rng.uniform(-0.7, 0.7)
             el2 = float(np.clip(el + rng.uniform(-0.9, 0.6), -0.8, 1.3))
             d2 = np.array([math.cos(az2) * math.cos(el2), math.sin(az2) * math.cos(el2), math.sin(el2)])
@@ -181,11 +186,22 @@ def random_unit_quaternion(rng: np.random.Generator) -> tuple[float, float, floa
     return float(q[0]), float(q[1]), float(q[2]), float(q[3])
 
 
-def add_leaf(tree: TreeGeometry, centre: np.ndarray, cfg: LeafConfig, rng: np.random.Generator) -> None:
-    scale = rng.uniform(0.7, 1.3, size=3)
-    tree.leaf_centres.append(np.asarray(centre, float))
-    tree.leaf_semi_axes.append(0.5 * np.asarray(cfg.size_m) * scale)
-    tree.leaf_orientations.append(random_unit_quaternion(rng))
+def draw_leaf(cfg: LeafConfig, rng: np.random.Generator) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """Semi-axes and orientation of one leaf cluster (70-130 % of the configured size, any orientation)."""
+    return 0.5 * np.asarray(cfg.size_m) * rng.uniform(0.7, 1.3, size=3), random_unit_quaternion(rng)
+
+
+def segments_cross_ellipsoid(a: np.ndarray, b: np.ndarray, centre: np.ndarray, semi_axes: np.ndarray,
+                             quat_xyzw: tuple[float, float, float, float]) -> np.ndarray:
+    """Which segments ``a[i]-b[i]`` pass through the ellipsoid (exact: mapped onto the unit sphere)."""
+    x, y, z, w = quat_xyzw
+    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+    ua = ((a - centre) @ rot) / semi_axes  # world -> leaf frame -> unit sphere
+    ub = ((b - centre) @ rot) / semi_axes
+    dist, _ = segment_point_distance(ua, ub, np.zeros(3))
+    return dist < 1.0
 
 
 # --- bodies --------------------------------------------------------------------------------------

@@ -22,13 +22,14 @@ from workcell.fruit import DetachEvent, Fruit, FruitTraits, StemMonitor, create_
 from workcell.orchard import (
     SPUR_RADIUS_M,
     TreeGeometry,
-    add_leaf,
     create_leaf_bodies,
     create_wood_body,
+    draw_leaf,
     fruiting_wall_trees,
     grow_spur,
     round_canopy_tree,
     segment_point_distance,
+    segments_cross_ellipsoid,
 )
 from workcell.scenario import Scenario
 from workcell.sim import Simulation
@@ -369,7 +370,13 @@ def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
         return
     centres = np.array([c for _, c, _ in placed]) if placed else np.zeros((0, 3))
     radii = np.array([t.bounding_radius_m for t, _, _ in placed])
-    camera = np.array(scenario.camera.platform.position_m)
+    cameras = np.array([pos for pos, _ in scenario.camera.platform.poses()])
+    # Each fruit is kept in sight of the platform camera nearest to it (a mast may carry several).
+    if len(centres):
+        nearest = np.argmin(np.linalg.norm(centres[:, None, :] - cameras[None, :, :], axis=2), axis=1)
+        camera = cameras[nearest]
+    else:
+        camera = np.zeros((0, 3))
     lengths = []
     for tree in trees:
         a, b, _ = tree.arrays()
@@ -395,24 +402,23 @@ def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
                     offset = rng.normal(size=3)
                     offset *= rng.uniform(0.03, 0.11) / np.linalg.norm(offset)
                     centre = a[i] + rng.uniform(0.15, 1.0) * (b[i] - a[i]) + offset
-                size = 0.5 * max(cfg.size_m) * 1.3
-                if centre[2] < 0.3 or not _leaf_ok(centre, size, min(cfg.size_m) * 0.5, centres, radii, camera, cfg):
+                semi, quat = draw_leaf(cfg, rng)
+                if centre[2] < 0.3 or not _leaf_ok(centre, semi, quat, centres, radii, camera, cfg):
                     continue
-                add_leaf(tree, centre, cfg, rng)
+                tree.add_leaf(centre, semi, quat)
                 break
 
 
-def _leaf_ok(centre: np.ndarray, size: float, thickness: float, fruit_centres: np.ndarray, radii: np.ndarray,
-             camera: np.ndarray, cfg: Any) -> bool:
+def _leaf_ok(centre: np.ndarray, semi: np.ndarray, quat: tuple[float, float, float, float],
+             fruit_centres: np.ndarray, radii: np.ndarray, camera: np.ndarray, cfg: Any) -> bool:
+    """A leaf may not swallow a fruit, nor (if asked) cross the sight line from a fruit's camera to its
+    centre; it may still cover part of the fruit."""
     if len(fruit_centres) == 0:
         return True
     d = np.linalg.norm(fruit_centres - centre, axis=1)
-    keep_out = radii + (size + 0.01 if cfg.collide else thickness)
+    keep_out = radii + (semi.max() + 0.01 if cfg.collide else semi.min())
     if np.any(d < keep_out):
         return False
-    if cfg.keep_fruit_centres_visible:
-        n = len(fruit_centres)
-        sight, _ = segment_point_distance(np.repeat(camera[None], n, 0), fruit_centres, centre)
-        if np.any(sight < size):
-            return False
+    if cfg.keep_fruit_centres_visible and np.any(segments_cross_ellipsoid(camera, fruit_centres, centre, semi, quat)):
+        return False
     return True
