@@ -176,3 +176,187 @@ def fit_ellipsoid(points: np.ndarray, start: SphereFit, rotation0: np.ndarray,
     if not np.all(np.isfinite(a)):
         raise ValueError("degenerate ellipsoid fit")
     return EllipsoidFit(c + mean, rot, a, float(np.sqrt(np.mean(res**2))))
+
+
+# --- batched fits: every fruit of a frame at once ----------------------------------------------------
+#
+# A frame holds 15-30 fruit and each fit takes tens of small NumPy operations per iteration, so fitting
+# them one by one is dominated by per-call overhead (about 5 ms a fruit). Stacking the fruit along a
+# leading axis (points padded to a common count with zero weight) does the same arithmetic for all of
+# them in one call per operation: the whole frame costs about what one fruit did.
+
+
+def _pad(point_sets: list[np.ndarray], max_points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(F, P, 3) points centred per set, (F, P) weights (0 for padding), (F, 3) the set means."""
+    n = max(min(len(s), max_points) for s in point_sets)
+    q = np.zeros((len(point_sets), n, 3))
+    w = np.zeros((len(point_sets), n))
+    means = np.zeros((len(point_sets), 3))
+    for i, s in enumerate(point_sets):
+        s = np.asarray(s, dtype=np.float64)
+        if len(s) > max_points:  # an even subsample: the fit is limited by coverage, not by point count
+            s = s[np.linspace(0, len(s) - 1, max_points).astype(int)]
+        means[i] = s.mean(axis=0)
+        q[i, :len(s)] = s - means[i]
+        w[i, :len(s)] = 1.0
+    return q, w, means
+
+
+def fit_spheres(point_sets: list[np.ndarray], iterations: int = 6, huber_m: float = 0.001,
+                max_points: int = 400) -> list[SphereFit | None]:
+    """:func:`fit_sphere` for many point sets at once; None where a set does not fix a sphere."""
+    if not point_sets:
+        return []
+    ok = np.array([len(s) >= 4 for s in point_sets])
+    q, w, means = _pad([s if len(s) >= 4 else np.zeros((4, 3)) for s in point_sets], max_points)
+    f = len(point_sets)
+    # Algebraic start: |p|^2 = 2 p.c + (r^2 - |c|^2), weighted normal equations per set.
+    a = np.concatenate([2.0 * q, np.ones(q.shape[:2] + (1,))], axis=2) * w[..., None]
+    b = (q * q).sum(axis=2) * w
+    ata = np.einsum("fpi,fpj->fij", a, a) + 1e-18 * np.eye(4)
+    atb = np.einsum("fpi,fp->fi", a, b)
+    try:
+        sol = np.linalg.solve(ata, atb[..., None])[..., 0]
+    except np.linalg.LinAlgError:
+        sol = np.stack([np.linalg.lstsq(ata[i], atb[i], rcond=None)[0] for i in range(f)])
+    c = sol[:, :3]
+    r2 = sol[:, 3] + (c * c).sum(axis=1)
+    ok &= np.isfinite(r2) & (r2 > 0)
+    r = np.sqrt(np.where(ok, r2, 1.0))
+    c = np.where(ok[:, None], c, 0.0)
+    eye = 1e-12 * np.eye(4)
+    for _ in range(iterations):
+        diff = q - c[:, None]
+        dist = np.maximum(np.sqrt((diff * diff).sum(axis=2)), 1e-12)
+        res = dist - r[:, None]
+        hw = np.where(np.abs(res) <= huber_m, 1.0, huber_m / np.maximum(np.abs(res), 1e-12)) * w
+        jac = np.concatenate([-diff / dist[..., None], -np.ones(res.shape + (1,))], axis=2)
+        jw = jac * hw[..., None]
+        jwt = jw.transpose(0, 2, 1)
+        h = jwt @ jac + eye
+        g = (jwt @ res[..., None])[..., 0]
+        try:
+            step = np.linalg.solve(h, -g[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            return [fit_sphere_or_none(s) for s in point_sets]
+        step = np.where(np.isfinite(step), step, 0.0)
+        c = c + step[:, :3]
+        r = r + step[:, 3]
+        if np.abs(step).max() < 1e-7:
+            break
+    diff = q - c[:, None]
+    res = np.sqrt((diff * diff).sum(axis=2)) - r[:, None]
+    inlier = (np.abs(res) <= 3.0 * huber_m) & (w > 0)
+    out: list[SphereFit | None] = []
+    for i in range(f):
+        if not (ok[i] and np.isfinite(r[i]) and r[i] > 0 and np.all(np.isfinite(c[i]))):
+            out.append(None)
+            continue
+        n_in = int(inlier[i].sum())
+        rms = float(np.sqrt(np.mean(res[i][inlier[i]] ** 2))) if n_in else float("inf")
+        out.append(SphereFit(c[i] + means[i], float(r[i]), rms, n_in / float(w[i].sum())))
+    return out
+
+
+def fit_sphere_or_none(points: np.ndarray) -> SphereFit | None:
+    try:
+        return fit_sphere(points)
+    except ValueError:
+        return None
+
+
+def _rodrigues(w: np.ndarray) -> np.ndarray:
+    """(F, 3, 3) rotations by |w| about w, for (F, 3) rotation vectors."""
+    theta = np.sqrt((w * w).sum(axis=1))
+    k = w / np.maximum(theta, 1e-12)[:, None]
+    kx = np.zeros((len(w), 3, 3))
+    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
+    kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
+    s, c1 = np.sin(theta)[:, None, None], (1.0 - np.cos(theta))[:, None, None]
+    return np.eye(3) + s * kx + c1 * (kx @ kx)
+
+
+def _sampson_batch(q, w, c, rot, a):
+    v = (q - c[:, None]) @ rot
+    local = v / a[:, None]
+    rho = np.maximum(np.sqrt((local * local).sum(axis=2)), 1e-12)
+    la = local / a[:, None]
+    g = np.maximum(np.sqrt((la * la).sum(axis=2)) / rho, 1e-12)
+    return (rho - 1.0) / g * w, v, local, la, rho, g
+
+
+def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotations0: np.ndarray,
+                   semi_axes0: np.ndarray, max_points: int = 160, iterations: int = 20,
+                   tolerance_m: float = 1e-7) -> list[EllipsoidFit | None]:
+    """:func:`fit_ellipsoid` for many fruit at once (same residual, parameters, trust region and stopping
+    rule; each fruit keeps its own damping and stops on its own). None where a fit degenerates."""
+    if not point_sets:
+        return []
+    q_all, w_all, means = _pad(point_sets, max_points)
+    f = len(point_sets)
+    c = np.stack([np.asarray(s.centre, dtype=float) for s in starts]) - means
+    rot = np.array(rotations0, dtype=float).reshape(f, 3, 3).copy()
+    log_a = np.log(np.asarray(semi_axes0, dtype=float).reshape(f, 3))
+    a = np.exp(log_a)
+    res, *_ = _sampson_batch(q_all, w_all, c, rot, a)
+    cost = (res * res).sum(axis=1)
+    lam = np.full(f, 1e-3)
+    active = np.ones(f, dtype=bool)
+    diag_idx = np.arange(9)
+    for _ in range(iterations):
+        idx = np.nonzero(active)[0]
+        if len(idx) == 0:
+            break
+        q, w = q_all[idx], w_all[idx]
+        ci, roti, ai = c[idx], rot[idx], a[idx]
+        res, v, local, la, rho, g = _sampson_batch(q, w, ci, roti, ai)
+        u_a = la / rho[..., None]
+        scale = (w / g)[..., None]
+        jac = np.empty(q.shape[:2] + (9,))
+        jac[..., 0:3] = -(u_a @ roti.transpose(0, 2, 1))
+        jac[..., 3:6] = np.cross(u_a, v)
+        jac[..., 6:9] = -(local * local) / rho[..., None]
+        jac *= scale
+        jt = jac.transpose(0, 2, 1)
+        h = jt @ jac
+        grad = (jt @ res[..., None])[..., 0]
+        hd = h.copy()
+        hd[:, diag_idx, diag_idx] += lam[idx, None] * (h[:, diag_idx, diag_idx] + 1e-12)
+        try:
+            step = -np.linalg.solve(hd, grad[..., None])[..., 0]
+        except np.linalg.LinAlgError:
+            step = np.stack([-np.linalg.lstsq(hd[k], grad[k], rcond=None)[0] for k in range(len(idx))])
+        step = np.where(np.isfinite(step), step, 0.0)
+        turn = np.sqrt((step[:, 3:6] ** 2).sum(axis=1))
+        step[:, 3:6] *= np.minimum(1.0, 0.25 / np.maximum(turn, 1e-12))[:, None]
+        np.clip(step[:, 6:9], -0.1, 0.1, out=step[:, 6:9])
+        c_new = ci + step[:, :3]
+        rot_new = roti @ _rodrigues(step[:, 3:6])
+        log_a_new = log_a[idx] + step[:, 6:9]
+        a_new = np.exp(log_a_new)
+        trial, *_ = _sampson_batch(q, w, c_new, rot_new, a_new)
+        new_cost = (trial * trial).sum(axis=1)
+        small = (np.abs(step[:, :6]).max(axis=1) < tolerance_m) & (np.abs(step[:, 6:] * a_new).max(axis=1)
+                                                                   < tolerance_m)
+        better = new_cost < cost[idx]
+        # Converged: the step moves nothing, or it buys (or, by the model, would buy) less than 1e-4 of
+        # the cost; the floor is the depth buffer's quantisation, tens of micrometres RMS.
+        # The model's best achievable decrease (Gauss-Newton, undamped): g^T H^-1 g / 2.
+        h_reg = h.copy()
+        h_reg[:, diag_idx, diag_idx] *= 1.0 + 1e-9
+        h_reg[:, diag_idx, diag_idx] += 1e-18
+        try:
+            predicted = 0.5 * (grad * np.linalg.solve(h_reg, grad[..., None])[..., 0]).sum(axis=1)
+        except np.linalg.LinAlgError:
+            predicted = np.full(len(idx), np.inf)
+        converged = small | (better & (cost[idx] - new_cost < 1e-4 * cost[idx])) | (predicted < 1e-4 * cost[idx])
+        acc = idx[better]
+        c[acc], rot[acc], log_a[acc], a[acc], cost[acc] = (
+            c_new[better], rot_new[better], log_a_new[better], a_new[better], new_cost[better])
+        lam[idx] = np.where(better, np.maximum(lam[idx] / 5.0, 1e-9), lam[idx] * 10.0)
+        active[idx[converged | (lam[idx] > 1e8)]] = False
+    res, *_ = _sampson_batch(q_all, w_all, c, rot, a)
+    n = w_all.sum(axis=1)
+    rms = np.sqrt((res * res).sum(axis=1) / n)
+    return [EllipsoidFit(c[i] + means[i], rot[i], a[i], float(rms[i])) if np.all(np.isfinite(a[i])) and
+            np.all(np.isfinite(c[i])) else None for i in range(f)]

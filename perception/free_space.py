@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from perception.camera import back_project, transform
+from perception.camera import invert_pose, transform
 from perception.colour import chromaticity
 from perception.types import ApproachClearance, Detection, Frame
 
@@ -63,13 +63,100 @@ def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m
 
     ``points_world`` must not contain the fruit's own surface (see :func:`free_space`).
     """
+    return float(_clearances(points_world, centre_world, radius_m, np.asarray(direction)[None], settings)[0])
+
+
+def _clearances(points_world: np.ndarray, centre_world: np.ndarray, radius_m: float, directions: np.ndarray,
+                settings: FreeSpaceSettings) -> np.ndarray:
+    """:func:`clearance_along` for (K, 3) directions at once."""
     d = points_world - centre_world
-    t = d @ direction
-    radial2 = (d**2).sum(axis=1) - t**2
+    t = d @ directions.T  # (N, K)
+    radial2 = (d * d).sum(axis=1)[:, None] - t * t
     blocking = (t >= 0.0) & (t <= settings.approach_length_m) & (radial2 <= settings.hand_radius_m**2)
-    if not blocking.any():
-        return settings.approach_length_m - radius_m
-    return float(max(0.0, t[blocking].min() - radius_m))
+    free = settings.approach_length_m - radius_m
+    first = np.where(blocking, t, np.inf).min(axis=0) if len(d) else np.full(len(directions), np.inf)
+    return np.where(np.isfinite(first), np.maximum(0.0, first - radius_m), free)
+
+
+class FrameCloud:
+    """The frame's surface points in the world, computed once per frame for every fruit's free space.
+
+    Every second pixel each way: the thinnest obstacle that matters (a 16 mm branch at 1.2 m, 5 px) is
+    still several samples wide, and a quarter of the points keeps free space near a millisecond a fruit.
+    """
+
+    STRIDE = 2
+
+    def __init__(self, frame: Frame, settings: FreeSpaceSettings | None = None) -> None:
+        self.frame = frame
+        self.settings = settings or FreeSpaceSettings()
+        s = self.STRIDE
+        depth = frame.depth_m[::s, ::s]
+        k = frame.intrinsic_cv
+        h, w = depth.shape
+        cols = np.arange(w) * s
+        rows = np.arange(h) * s
+        z = np.where(np.isfinite(depth), depth, np.nan).astype(np.float64)
+        x = ((cols - k[0, 2]) / k[0, 0])[None, :] * z
+        y = ((rows - k[1, 2]) / k[1, 1])[:, None] * z
+        pose = frame.world_from_camera
+        r, t = pose[:3, :3], pose[:3, 3]
+        self.points = np.stack([x, y, z], axis=-1) @ r.T + t  # (h, w, 3), world
+        self.usable = np.isfinite(depth)
+        if self.settings.ignore_leaves:
+            chroma, _ = chromaticity(frame.rgb[::s, ::s])
+            leaf, _ = chromaticity(np.asarray(self.settings.leaf_colour_rgb, dtype=np.float32))
+            self.usable &= np.linalg.norm(chroma - leaf, axis=-1) > self.settings.leaf_tolerance
+
+    def free_space(self, own: Detection, centre_world: np.ndarray, radius_m: float,
+                   outer_radius_m: float | None = None) -> tuple[ApproachClearance, ...]:
+        """Clearance of every approach direction for the fruit ``own`` (see :func:`free_space`)."""
+        settings = self.settings
+        centre_world = np.asarray(centre_world, dtype=float)
+        points = self._points_near(own, centre_world)
+        own_ball_m = 1.05 * (outer_radius_m if outer_radius_m is not None else radius_m) + 0.004
+        points = points[((points - centre_world) ** 2).sum(axis=1) > own_ball_m**2]
+        cam_pos = self.frame.world_from_camera[:3, 3]
+        named = approach_directions(centre_world, cam_pos, settings.tilt_deg)
+        clearance = _clearances(points, centre_world, radius_m, np.array([d for _, d in named]), settings)
+        required = settings.approach_length_m - radius_m
+        return tuple(ApproachClearance(name, tuple(float(v) for v in direction), float(c), bool(c >= required - 1e-9))
+                     for (name, direction), c in zip(named, clearance, strict=True))
+
+    def _points_near(self, own: Detection, centre_world: np.ndarray) -> np.ndarray:
+        """World points that can reach the hand's cylinders, minus the fruit's own pixels."""
+        frame, s = self.frame, self.STRIDE
+        reach_m = self.settings.approach_length_m + self.settings.hand_radius_m
+        k = frame.intrinsic_cv
+        c_cam = transform(invert_pose(frame.world_from_camera), centre_world[None])[0]
+        h, w = frame.depth_m.shape
+        if c_cam[2] <= reach_m:  # the ball reaches the camera: look at the whole image
+            x0, x1, y0, y1 = 0, w, 0, h
+        else:
+            half_u = k[0, 0] * reach_m / np.sqrt(c_cam[2] ** 2 - reach_m**2) + 2
+            half_v = k[1, 1] * reach_m / np.sqrt(c_cam[2] ** 2 - reach_m**2) + 2
+            u = k[0, 0] * c_cam[0] / c_cam[2] + k[0, 2]
+            v = k[1, 1] * c_cam[1] / c_cam[2] + k[1, 2]
+            x0, x1 = int(max(0, np.floor(u - half_u))), int(min(w, np.ceil(u + half_u) + 1))
+            y0, y1 = int(max(0, np.floor(v - half_v))), int(min(h, np.ceil(v + half_v) + 1))
+        # The window on the strided grid.
+        gx0, gx1, gy0, gy1 = -(-x0 // s), -(-x1 // s), -(-y0 // s), -(-y1 // s)
+        if gx0 >= gx1 or gy0 >= gy1:
+            return np.zeros((0, 3))
+        window = self.usable[gy0:gy1, gx0:gx1].copy()
+        bx, by, bw, bh = own.bbox_px
+        # The fruit's own mask, sampled on the grid.
+        grid_rows = np.arange(gy0, gy1) * s - by
+        grid_cols = np.arange(gx0, gx1) * s - bx
+        in_r = (grid_rows >= 0) & (grid_rows < bh)
+        in_c = (grid_cols >= 0) & (grid_cols < bw)
+        if in_r.any() and in_c.any():
+            sub = own.mask[np.ix_(grid_rows[in_r], grid_cols[in_c])]
+            rr, cc = np.nonzero(in_r)[0], np.nonzero(in_c)[0]
+            window[np.ix_(rr, cc)] &= ~sub
+        pts = self.points[gy0:gy1, gx0:gx1][window]
+        near = ((pts - centre_world) ** 2).sum(axis=1) <= reach_m**2
+        return pts[near]
 
 
 def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m: float,
@@ -78,57 +165,7 @@ def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m:
     """Clearance of every approach direction for the fruit ``own``.
 
     The fruit's own surface never blocks: neither its detected pixels nor any point within its outer
-    radius (rim pixels that missed the mask, its stem's base).
+    radius (rim pixels that missed the mask, its stem's base). For many fruit of one frame, build one
+    :class:`FrameCloud` and call its ``free_space`` instead.
     """
-    settings = settings or FreeSpaceSettings()
-    centre_world = np.asarray(centre_world, dtype=float)
-    points = _points_near(frame, own, centre_world, settings)
-    own_ball_m = 1.05 * (outer_radius_m if outer_radius_m is not None else radius_m) + 0.004
-    points = points[((points - centre_world) ** 2).sum(axis=1) > own_ball_m**2]
-    cam_pos = frame.world_from_camera[:3, 3]
-    out = []
-    required = settings.approach_length_m - radius_m
-    for name, direction in approach_directions(centre_world, cam_pos, settings.tilt_deg):
-        clearance = clearance_along(points, centre_world, radius_m, direction, settings)
-        out.append(ApproachClearance(name, tuple(float(v) for v in direction), clearance,
-                                     bool(clearance >= required - 1e-9)))
-    return tuple(out)
-
-
-def _points_near(frame: Frame, own: Detection, centre_world: np.ndarray, settings: FreeSpaceSettings) -> np.ndarray:
-    """World points of the pixels that can reach the hand's cylinders, minus the fruit's own (and foliage)."""
-    reach_m = settings.approach_length_m + settings.hand_radius_m
-    k = frame.intrinsic_cv
-    camera_from_world = np.linalg.inv(frame.world_from_camera)
-    c_cam = transform(camera_from_world, centre_world[None])[0]
-    h, w = frame.depth_m.shape
-    if c_cam[2] <= reach_m:  # the ball reaches the camera: look at the whole image
-        x0, x1, y0, y1 = 0, w, 0, h
-    else:
-        half_u = k[0, 0] * reach_m / np.sqrt(c_cam[2] ** 2 - reach_m**2) + 2
-        half_v = k[1, 1] * reach_m / np.sqrt(c_cam[2] ** 2 - reach_m**2) + 2
-        u = k[0, 0] * c_cam[0] / c_cam[2] + k[0, 2]
-        v = k[1, 1] * c_cam[1] / c_cam[2] + k[1, 2]
-        x0, x1 = int(max(0, np.floor(u - half_u))), int(min(w, np.ceil(u + half_u) + 1))
-        y0, y1 = int(max(0, np.floor(v - half_v))), int(min(h, np.ceil(v + half_v) + 1))
-    if x0 >= x1 or y0 >= y1:
-        return np.zeros((0, 3))
-    # Every second pixel each way: the thinnest obstacle that matters (a 16 mm branch at 1.2 m) is still
-    # several samples wide, and this quarter of the points is what keeps free space at ~1 ms a fruit.
-    step = 2
-    window = np.isfinite(frame.depth_m[y0:y1:step, x0:x1:step])
-    bx, by, bw, bh = own.bbox_px
-    own_full = np.zeros((y1 - y0, x1 - x0), dtype=bool)
-    ox0, oy0, ox1, oy1 = max(bx, x0), max(by, y0), min(bx + bw, x1), min(by + bh, y1)
-    if ox0 < ox1 and oy0 < oy1:
-        own_full[oy0 - y0:oy1 - y0, ox0 - x0:ox1 - x0] = own.mask[oy0 - by:oy1 - by, ox0 - bx:ox1 - bx]
-    window &= ~own_full[::step, ::step]
-    if settings.ignore_leaves:
-        chroma, _ = chromaticity(frame.rgb[y0:y1:step, x0:x1:step])
-        leaf, _ = chromaticity(np.asarray(settings.leaf_colour_rgb, dtype=np.float32))
-        window &= np.linalg.norm(chroma - leaf, axis=-1) > settings.leaf_tolerance
-    rows, cols = np.nonzero(window)
-    pts = back_project(frame.depth_m, k, rows * step + y0, cols * step + x0)
-    pts = transform(frame.world_from_camera, pts)
-    near = ((pts - centre_world) ** 2).sum(axis=1) <= reach_m**2
-    return pts[near]
+    return FrameCloud(frame, settings).free_space(own, centre_world, radius_m, outer_radius_m)

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception.camera import back_project, transform
-from perception.fit import fit_ellipsoid, fit_sphere
-from perception.free_space import FreeSpaceSettings, free_space
+from perception.fit import fit_ellipsoids, fit_spheres
+from perception.free_space import FrameCloud, FreeSpaceSettings
 from perception.types import Detection, Frame, Measurement, SpeciesPrior
 from workcell.errors import WorkcellError
 
@@ -39,29 +39,61 @@ class MeasureSettings:
 def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...] | list[SpeciesPrior],
             settings: MeasureSettings | None = None) -> Measurement:
     """Measure ``detection``; raises :class:`MeasurementError` when the pixels do not fix a fruit."""
-    settings = settings or MeasureSettings()
-    prior = next((p for p in priors if p.name == detection.species), None)
-    if prior is None:
-        raise MeasurementError(f"no prior for species {detection.species!r}")
-    rows, cols = detection.pixels()
-    if len(rows) < settings.min_points:
-        raise MeasurementError(f"only {len(rows)} surface points")
-    pts_cam = back_project(frame.depth_m, frame.intrinsic_cv, rows, cols)
-    flags: list[str] = []
-    try:
-        sphere = fit_sphere(pts_cam)
-    except ValueError as exc:
-        raise MeasurementError(str(exc)) from None
-    if sphere.centre[2] <= 0 or sphere.radius_m > 0.5:
-        raise MeasurementError("fitted sphere is implausible (behind the camera or huge)")
+    result = measure_all([detection], frame, priors, settings)[0]
+    if isinstance(result, MeasurementError):
+        raise result
+    return result
 
+
+def measure_all(detections: list[Detection], frame: Frame, priors: tuple[SpeciesPrior, ...] | list[SpeciesPrior],
+                settings: MeasureSettings | None = None,
+                cloud: FrameCloud | None = None) -> list[Measurement | MeasurementError]:
+    """Measure every detection of one frame (the shape fits run batched); a MeasurementError in place
+    of each blob whose pixels do not fix a fruit. ``cloud``: the frame's points, when already built."""
+    settings = settings or MeasureSettings()
+    out: list[Measurement | MeasurementError | None] = [None] * len(detections)
+    points, keep = [], []
+    for i, det in enumerate(detections):
+        if not any(p.name == det.species for p in priors):
+            out[i] = MeasurementError(f"no prior for species {det.species!r}")
+            continue
+        rows, cols = det.pixels()
+        if len(rows) < settings.min_points:
+            out[i] = MeasurementError(f"only {len(rows)} surface points")
+            continue
+        points.append(back_project(frame.depth_m, frame.intrinsic_cv, rows, cols))
+        keep.append(i)
+    spheres = fit_spheres(points)
     up_cam = frame.world_from_camera[:3, :3].T @ np.array([0.0, 0.0, 1.0])
-    try:
-        ell = fit_ellipsoid(pts_cam, sphere, _hanging_frame(up_cam),
-                            np.array([sphere.radius_m, sphere.radius_m, sphere.radius_m * prior.aspect_ratio]))
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        raise MeasurementError(f"ellipsoid fit failed: {exc}") from None
-    if not (ell.semi_axes_m.max() < 0.3 and ell.semi_axes_m.min() > 0.2 * ell.semi_axes_m.max()):
+    hanging = _hanging_frame(up_cam)
+    fit_index = []
+    for k, (i, sphere) in enumerate(zip(keep, spheres, strict=True)):
+        if sphere is None:
+            out[i] = MeasurementError("points do not fix a sphere")
+        elif sphere.centre[2] <= 0 or sphere.radius_m > 0.5:
+            out[i] = MeasurementError("fitted sphere is implausible (behind the camera or huge)")
+        else:
+            fit_index.append(k)
+    aspects = {p.name: p.aspect_ratio for p in priors}
+    ellipsoids = fit_ellipsoids(
+        [points[k] for k in fit_index], [spheres[k] for k in fit_index],
+        np.repeat(hanging[None], len(fit_index), axis=0),
+        np.array([[spheres[k].radius_m, spheres[k].radius_m,
+                   spheres[k].radius_m * aspects[detections[keep[k]].species]] for k in fit_index]).reshape(-1, 3))
+    if cloud is None and fit_index:
+        cloud = FrameCloud(frame, settings.free_space)
+    for k, ell in zip(fit_index, ellipsoids, strict=True):
+        i = keep[k]
+        out[i] = _finish(detections[i], frame, priors, settings, points[k], spheres[k], ell, up_cam, cloud)
+    return out  # type: ignore[return-value]
+
+
+def _finish(detection: Detection, frame: Frame, priors, settings: MeasureSettings, pts_cam: np.ndarray,
+            sphere, ell, up_cam: np.ndarray, cloud: FrameCloud) -> Measurement:
+    """Everything after the shape fit: size, box, volume, weight, visibility, free space, confidence."""
+    prior = next(p for p in priors if p.name == detection.species)
+    flags: list[str] = []
+    if ell is None or not (ell.semi_axes_m.max() < 0.3 and ell.semi_axes_m.min() > 0.2 * ell.semi_axes_m.max()):
         # A patch too small or flat to fix three axes: fall back to the sphere, and say so.
         flags.append("sphere_fallback")
         centre_cam, axes, polar_index, rms = sphere.centre, np.full(3, sphere.radius_m), 2, sphere.rms_m
@@ -79,7 +111,7 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
 
     if detection.cut_by_border:
         flags.append("cut_by_border")
-    if len(rows) < 4 * settings.min_points:
+    if len(pts_cam) < 4 * settings.min_points:
         flags.append("few_points")
     lo = prior.diameter_min_m * (1.0 - settings.size_margin)
     hi = prior.diameter_max_m * (1.0 + settings.size_margin)
@@ -89,8 +121,7 @@ def measure(detection: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
     if not rotative:
         flags.append("poor_fit")
 
-    clearances = free_space(frame, detection, centre_world, equatorial_m, settings.free_space,
-                            outer_radius_m=float(np.max(axes)))
+    clearances = cloud.free_space(detection, centre_world, equatorial_m, outer_radius_m=float(np.max(axes)))
     weight_kg = volume_m3 * prior.density_kg_m3
     confidence = float(
         np.clip(visible, 0.0, 1.0) ** 0.5
@@ -122,7 +153,7 @@ def _hanging_frame(up_cam: np.ndarray) -> np.ndarray:
     helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     x = np.cross(helper, z)
     x /= np.linalg.norm(x)
-    return np.c_[x, np.cross(z, x), z]
+    return np.stack([x, np.cross(z, x), z], axis=1)
 
 
 def _visible_fraction(area_px: int, frame: Frame, centre_cam: np.ndarray, rotation: np.ndarray,

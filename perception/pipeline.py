@@ -15,7 +15,8 @@ import numpy as np
 
 from perception.colour import chromaticity
 from perception.detect import DetectorSettings, detect
-from perception.measure import MeasurementError, MeasureSettings, measure
+from perception.free_space import FrameCloud
+from perception.measure import MeasurementError, MeasureSettings, measure_all
 from perception.types import Detection, Frame, Measurement, SpeciesPrior
 
 log = logging.getLogger(__name__)
@@ -43,11 +44,15 @@ def perceive_frame(frame: Frame, priors: tuple[SpeciesPrior, ...] | list[Species
     settings = settings or PerceptionSettings()
     priors = tuple(priors)
     out: list[Percept] = []
-    for det in detect(frame, priors, settings.detector):
-        q = _measure_blob(det, frame, priors, settings)
+    detections = detect(frame, priors, settings.detector)
+    if not detections:
+        return []
+    cloud = FrameCloud(frame, settings.measure.free_space)
+    for det, m in zip(detections, measure_all(detections, frame, priors, settings.measure, cloud), strict=True):
+        q = _accept(det, m, frame, priors, settings)
         if q is not None:
             out.append(q)
-    out = _merge_split_blobs(out, frame, priors, settings)
+    out = _merge_split_blobs(out, frame, priors, settings, cloud)
     cam = frame.world_from_camera[:3, 3]
     out.sort(key=lambda p: float(np.linalg.norm(np.asarray(p.measurement.centre_world_m) - cam)))
     return out
@@ -73,13 +78,11 @@ def view_quality(q: Percept) -> float:
     return float(m.confidence) * (0.25 if "cut_by_border" in m.flags else 1.0)
 
 
-def _measure_blob(det: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...],
-                  settings: PerceptionSettings) -> Percept | None:
-    """Measure one blob and settle its species, or None when it is not a plausible fruit."""
-    try:
-        m = measure(det, frame, priors, settings.measure)
-    except MeasurementError as exc:
-        log.debug("dropped a blob at %s: %s", det.bbox_px, exc)
+def _accept(det: Detection, m: Measurement | MeasurementError, frame: Frame, priors: tuple[SpeciesPrior, ...],
+            settings: PerceptionSettings) -> Percept | None:
+    """Keep a measured blob if it is a plausible fruit, with its species settled by colour and size."""
+    if isinstance(m, MeasurementError):
+        log.debug("dropped a blob at %s: %s", det.bbox_px, m)
         return None
     if not m.rotative:
         log.debug("dropped a blob at %s: not round (rms %.4f m)", det.bbox_px, m.fit_rms_m)
@@ -96,7 +99,7 @@ def _measure_blob(det: Detection, frame: Frame, priors: tuple[SpeciesPrior, ...]
 
 
 def _merge_split_blobs(percepts: list[Percept], frame: Frame, priors: tuple[SpeciesPrior, ...],
-                       settings: PerceptionSettings) -> list[Percept]:
+                       settings: PerceptionSettings, cloud: FrameCloud) -> list[Percept]:
     """One fruit split into several blobs (by a leaf, a stem or the watershed) becomes one percept.
 
     Blobs whose fitted fruit coincide (:func:`same_fruit`) are joined pixel-wise and measured again
@@ -110,13 +113,14 @@ def _merge_split_blobs(percepts: list[Percept], frame: Frame, priors: tuple[Spec
             groups.append([q])
         else:
             home.append(q)
-    out = []
-    for group in groups:
-        if len(group) == 1:
-            out.append(group[0])
-            continue
-        joined = _measure_blob(join_detections([q.detection for q in group]), frame, priors, settings)
-        out.append(joined if joined is not None else max(group, key=view_quality))
+    out = [g[0] for g in groups if len(g) == 1]
+    split = [g for g in groups if len(g) > 1]
+    if split:
+        joined = [join_detections([q.detection for q in g]) for g in split]
+        measured = measure_all(joined, frame, priors, settings.measure, cloud)
+        for group, det, m in zip(split, joined, measured, strict=True):
+            q = _accept(det, m, frame, priors, settings)
+            out.append(q if q is not None else max(group, key=view_quality))
     return out
 
 
