@@ -1,7 +1,9 @@
 """Grasp-strategy speed: PNN choice per object and training time.
 
 Run: ``python -m benchmarks.strategy_speed [--json PATH]``. Prints the median of repeated timings.
-Targets from issue 5: PNN choice <= 100 us per object, training <= 1 s.
+Targets from issue 5: PNN choice <= 100 us per object, training <= 1 s: the PNN's training including
+its leave-one-out sigma search is ``train_pnn_with_loo_sigma_ms``; ``train_with_loo_selection_s`` is
+the whole ``strategy train`` (c-means, rough sets, all three networks with all their searches).
 """
 
 from __future__ import annotations
@@ -50,13 +52,14 @@ def main() -> None:
         "fit_bp_ms": 1e3 * _median_s(lambda: bp.fit(x, y, np.zeros(len(high)), high, m.bp.restarts, m.bp.iterations,
                                                      m.selection["bp"]["seed"]), 5, 1),
         "select_pnn_ms": 1e3 * _median_s(lambda: pnn.select_sigma(x, y), 3),
+        "train_pnn_with_loo_sigma_ms": 1e3 * _median_s(lambda: pnn.PNN(x, y, pnn.select_sigma(x, y)[0]), 5),
         "select_rbf_s": _median_s(lambda: rbf.select(x, y), 1),
         "select_bp_s": _median_s(lambda: bp.select(x, y, np.zeros(len(high)), high, 1), 1),
         "train_with_loo_selection_s": _median_s(lambda: train(table1), 1),
     }
     results["fit_all_three_ms"] = results["fit_pnn_ms"] + results["fit_rbf_ms"] + results["fit_bp_ms"]
     for key, value in results.items():
-        print(f"{key:28s} {value:10.3f}")
+        print(f"{key:30s} {value:10.3f}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as handle:
             json.dump(results, handle, indent=2)

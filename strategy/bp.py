@@ -40,10 +40,13 @@ def _unpack(theta: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def _forward(theta: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Hidden activations (B, n, H) and outputs (B, n) of B networks on the same scaled inputs (n, k)."""
+    """Hidden activations (B, H, n) and outputs (B, n) of B networks on the same scaled inputs (n, k).
+
+    The B networks' first layers are one (B H, k) x (k, n) product, not B small ones.
+    """
     w1, b1, w2, b2 = _unpack(theta, x.shape[1])
-    h = _tanh(np.matmul(x, w1.transpose(0, 2, 1)) + b1[:, None, :])
-    return h, np.matmul(h, w2[:, :, None])[:, :, 0] + b2[:, None]
+    h = _tanh((w1.reshape(-1, x.shape[1]) @ x.T).reshape(len(theta), HIDDEN, len(x)) + b1[:, :, None])
+    return h, np.matmul(w2[:, None, :], h)[:, 0, :] + b2[:, None]
 
 
 def _tanh(z: np.ndarray) -> np.ndarray:
@@ -55,19 +58,23 @@ def _tanh(z: np.ndarray) -> np.ndarray:
 def _loss_grad(x: np.ndarray, t: np.ndarray, weight: np.ndarray):
     """Half the weighted mean squared error of B networks and its exact gradient.
 
-    ``weight`` (B, n) is 1 for a row in problem b's training set and 0 for its held-out row.
+    ``weight`` (B, n) is 1 for a row in problem b's training set and 0 for its held-out row; the
+    returned function takes the parameters of the problems ``rows`` (indices into B), as
+    :func:`strategy.scg.minimise` passes them.
     """
-    norm = weight / weight.sum(axis=1, keepdims=True)
+    norm_all = weight / weight.sum(axis=1, keepdims=True)
 
-    def loss_grad(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def loss_grad(theta: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        norm = norm_all[rows]
         h, out = _forward(theta, x)
         err = out - t[None, :]
-        g_out = norm * err  # (B, n)
-        g_pre = g_out[:, :, None] * _unpack(theta, x.shape[1])[2][:, None, :] * (1.0 - h * h)  # (B, n, H)
+        g_out = norm * err  # (b, n)
+        w2 = _unpack(theta, x.shape[1])[2]
+        g_pre = (g_out[:, None, :] * w2[:, :, None]) * (1.0 - h * h)  # (b, H, n)
         grad = np.concatenate([
-            np.matmul(g_pre.transpose(0, 2, 1), x).reshape(len(theta), -1),
-            g_pre.sum(axis=1),
-            np.matmul(g_out[:, None, :], h)[:, 0, :],
+            (g_pre.reshape(-1, len(x)) @ x).reshape(len(theta), -1),
+            g_pre.sum(axis=2),
+            np.matmul(h, g_out[:, :, None])[:, :, 0],
             g_out.sum(axis=1, keepdims=True),
         ], axis=1)
         return 0.5 * np.einsum("bn,bn->b", norm, err * err), grad
@@ -143,8 +150,9 @@ def _train_all(xs: np.ndarray, t: np.ndarray, inits: np.ndarray, epochs: Sequenc
     theta0 = np.tile(inits, (n + 1, 1))
     loss_grad = _loss_grad(xs, t, weight)
     out = {}
+    everyone = np.arange(len(theta0))
     for epoch, theta in scg.minimise(loss_grad, theta0, epochs).items():
-        loss, _ = loss_grad(theta)
+        loss, _ = loss_grad(theta, everyone)
         out[epoch] = (theta.reshape(n + 1, len(inits), -1), loss.reshape(n + 1, len(inits)))
     return out
 
@@ -164,7 +172,7 @@ def fit(x: np.ndarray, y: np.ndarray, input_low: np.ndarray, input_high: np.ndar
     inits = _initialisations(xs.shape[1], restarts, seed)
     loss_grad = _loss_grad(xs, t, np.ones((restarts, len(t))))
     theta = scg.minimise(loss_grad, inits, [iterations])[iterations]
-    loss, _ = loss_grad(theta)
+    loss, _ = loss_grad(theta, np.arange(restarts))
     return BPNetwork(theta[int(np.argmin(loss))], input_low, input_high, restarts, iterations)
 
 

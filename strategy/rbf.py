@@ -47,25 +47,34 @@ def _solve_linear(hidden: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, 
 
 @dataclass(frozen=True)
 class GrowthStep:
-    """The network after one more unit: which training rows are centres, its output layer and MSE."""
+    """The network after one more unit: which training rows are centres, and its training MSE."""
 
     used: tuple[int, ...]
-    weights: np.ndarray
-    bias: float
     mse: float
 
 
 def grow(x: np.ndarray, y: np.ndarray, spread: float, max_units: int | None = None) -> tuple[GrowthStep, ...]:
-    """Every step of newrb's forward selection on (x, y), up to ``max_units`` (default: all rows)."""
+    """Every step of newrb's forward selection on (x, y), up to ``max_units`` (default: all rows).
+
+    A step's MSE is that of the least-squares output layer (weights and bias) on its units, read off
+    an orthonormal basis of (bias, units so far) that grows by one Gram-Schmidt column per step, so
+    the output layer itself is solved (:func:`output_layer`) only for the step a goal stops at.
+    """
     x = np.asarray(x, dtype=np.float64)
     y = np.asarray(y, dtype=np.float64)
     n = len(y)
     max_units = n if max_units is None else min(max_units, n)
-    p = _design(x, x, spread)  # column j: response of a unit centred on row j, at every row
+    design = _design(x, x, spread)  # column j: response of a unit centred on row j, at every row
+    p = design.copy()
     dd = float(y @ y)
     left = list(range(n))
     used: list[int] = []
     steps: list[GrowthStep] = []
+    basis = np.empty((n, max_units + 1))  # orthonormal columns: bias, then each unit that adds a dimension
+    basis[:, 0] = 1.0 / np.sqrt(n)
+    rank = 1
+    residual = y - basis[:, 0] * (basis[:, 0] @ y)
+    rank_tol = np.finfo(np.float64).eps * n
     for _ in range(max_units):
         pp = np.einsum("ij,ij->j", p, p)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -78,11 +87,24 @@ def grow(x: np.ndarray, y: np.ndarray, spread: float, max_units: int | None = No
         ww = float(w @ w)
         if ww > 0:
             p = p - np.outer(w, (w @ p) / ww)  # orthogonalise the remaining candidates
-        hidden = _design(x, x[used], spread)
-        weights, bias = _solve_linear(hidden, y)
-        mse = float(np.mean((y - hidden @ weights - bias) ** 2))
-        steps.append(GrowthStep(tuple(used), weights, bias, mse))
+        q = design[:, used[-1]].copy()
+        scale = float(np.linalg.norm(q))
+        for _ in range(2):  # classical Gram-Schmidt twice: orthogonal to working precision
+            q -= basis[:, :rank] @ (basis[:, :rank].T @ q)
+        norm = float(np.linalg.norm(q))
+        if norm > rank_tol * max(scale, 1.0):  # a unit already in the span adds nothing
+            q /= norm
+            basis[:, rank] = q
+            rank += 1
+            residual = residual - q * (q @ residual)
+        steps.append(GrowthStep(tuple(used), float(residual @ residual) / n))
     return tuple(steps)
+
+
+def output_layer(x: np.ndarray, y: np.ndarray, used: Sequence[int], spread: float) -> tuple[np.ndarray, float]:
+    """Least-squares output weights and bias of the units centred on rows ``used`` of ``x``."""
+    x = np.asarray(x, dtype=np.float64)
+    return _solve_linear(_design(x, x[list(used)], spread), np.asarray(y, dtype=np.float64))
 
 
 def stop_index(steps: Sequence[GrowthStep], goal: float) -> int:
@@ -134,7 +156,17 @@ def fit(x: np.ndarray, y: np.ndarray, spread: float, goal: float) -> RBFNetwork:
     x = np.asarray(x, dtype=np.float64)
     steps = grow(x, y, spread)
     s = steps[stop_index(steps, goal)]
-    return RBFNetwork(x[list(s.used)], s.weights, s.bias, spread, goal)
+    weights, bias = output_layer(x, y, s.used, spread)
+    return RBFNetwork(x[list(s.used)], weights, bias, spread, goal)
+
+
+def _cached_layer(cache: dict, design: np.ndarray, y: np.ndarray, fold: int, step: GrowthStep,
+                  rows: np.ndarray) -> tuple[np.ndarray, float]:
+    """The output layer of ``step`` grown on ``rows``, solved once per (fold, step) for all goals stopping there."""
+    key = (fold, len(step.used))
+    if key not in cache:
+        cache[key] = _solve_linear(design[np.ix_(rows, rows[list(step.used)])], y[rows].astype(np.float64))
+    return cache[key]
 
 
 def select(x: np.ndarray, y: np.ndarray, spreads: Sequence[float] = SPREAD_GRID,
@@ -148,19 +180,24 @@ def select(x: np.ndarray, y: np.ndarray, spreads: Sequence[float] = SPREAD_GRID,
     n = len(y)
     results: list[LooResult] = []
     for spread in spreads:
+        design = _design(x, x, spread)  # every unit's response at every row; folds take slices
         full_steps = grow(x, y, spread)
         fold_steps = []
         for i in range(n):
-            keep = np.arange(n) != i
-            fold_steps.append((keep, grow(x[keep], y[keep], spread)))
+            kept = np.flatnonzero(np.arange(n) != i)
+            fold_steps.append((kept, grow(x[kept], y[kept], spread)))
+        layers: dict[tuple[int, int], tuple[np.ndarray, float]] = {}  # (fold, units) -> output layer
+        everyone = np.arange(n)
         for goal in goals:
             values = np.empty(n)
-            for i, (keep, steps) in enumerate(fold_steps):
+            for i, (kept, steps) in enumerate(fold_steps):
                 s = steps[stop_index(steps, goal)]
-                values[i] = (_design(x[i:i + 1], x[keep][list(s.used)], spread) @ s.weights + s.bias)[0]
+                weights, bias = _cached_layer(layers, design, y, i, s, kept)
+                values[i] = design[i, kept[list(s.used)]] @ weights + bias
             pred = round_to_configuration(values)
             s_full = full_steps[stop_index(full_steps, goal)]
-            fit_values = _design(x, x[list(s_full.used)], spread) @ s_full.weights + s_full.bias
+            weights, bias = _cached_layer(layers, design, y, n, s_full, everyone)
+            fit_values = design[:, list(s_full.used)] @ weights + bias
             results.append(LooResult(
                 {"spread": spread, "goal": goal}, int(np.sum(pred == y)), n,
                 int(np.sum(round_to_configuration(fit_values) == y)),

@@ -51,14 +51,51 @@ def test_newrb_stops_at_the_goal_and_interpolates_with_goal_zero():
     assert np.allclose(exact.value(X), Y, atol=1e-6)
 
 
+def test_newrb_growth_mse_is_the_least_squares_fit_of_each_step():
+    for spread in (0.25, 1.0, 4.0):  # 4.0: nearly collinear units, the basis must not break
+        for s in rbf.grow(X, Y, spread):
+            hidden = rbf._design(X, X[list(s.used)], spread)
+            weights, bias = rbf.output_layer(X, Y, s.used, spread)
+            assert s.mse == pytest.approx(np.mean((Y - hidden @ weights - bias) ** 2), abs=1e-9)
+
+
+def test_rbf_loo_matches_refitting_without_each_row():
+    _, results = rbf.select(X, Y, spreads=(0.75, 2.0), goals=(0.0, 0.1))
+    for r in results:
+        refit = [rbf.fit(np.delete(X, i, axis=0), np.delete(Y, i), r.params["spread"], r.params["goal"]).predict(X[i])
+                 for i in range(len(Y))]
+        assert list(r.predictions) == refit, r.params
+
+
 def test_scg_minimises_a_quadratic_batch():
     a = np.array([[3.0, 1.0], [1.0, 2.0]])
 
-    def loss_grad(theta):
+    def loss_grad(theta, rows):
         return 0.5 * np.einsum("bi,ij,bj->b", theta, a, theta), theta @ a
 
-    out = scg.minimise(loss_grad, np.array([[1.0, -2.0], [5.0, 4.0]]), [2, 30])
-    assert np.allclose(out[30], 0.0, atol=1e-8)
+    start = np.array([[1.0, -2.0], [5.0, 4.0]])
+    exact = scg.minimise(loss_grad, start, [2, 30], min_grad=0.0)
+    assert np.allclose(exact[30], 0.0, atol=1e-8)
+    # trainscg's min_grad stop: each problem stops once its gradient is below 1e-6, and stays there
+    stopped = scg.minimise(loss_grad, start, [30, 60])
+    g = stopped[30] @ a
+    assert np.all(np.linalg.norm(g, axis=1) < scg.MIN_GRAD) and np.array_equal(stopped[30], stopped[60])
+    assert np.all(np.linalg.norm(start @ a, axis=1) > scg.MIN_GRAD)
+
+
+def test_scg_stopped_problems_leave_the_others_untouched():
+    a = np.array([[3.0, 1.0], [1.0, 2.0]])
+
+    def loss_grad(theta, rows):
+        scale = np.array([1.0, 1e-3, 10.0])[rows, None]  # problem 1 is nearly flat: it stops first
+        return 0.5 * np.einsum("bi,ij,bj->b", theta, a, theta) * scale[:, 0], scale * (theta @ a)
+
+    start = np.array([[1.0, -2.0], [1e-3, 1e-3], [5.0, 4.0]])
+    together = scg.minimise(loss_grad, start, [1, 5, 40])
+    for i in range(3):
+        alone = scg.minimise(lambda th, rows, i=i: loss_grad(th, np.full(len(th), i)), start[i:i + 1], [1, 5, 40])
+        for epoch in (1, 5, 40):
+            assert np.array_equal(together[epoch][i], alone[epoch][0]), (i, epoch)
 
 
 def test_bp_gradient_matches_finite_differences():
@@ -67,9 +104,10 @@ def test_bp_gradient_matches_finite_differences():
     t = rng.uniform(-1, 1, 10)
     theta = rng.normal(size=(1, bp.n_parameters(4)))
     lg = bp._loss_grad(xs, t, np.ones((1, 10)))
-    _, g = lg(theta)
+    rows = np.arange(1)
+    _, g = lg(theta, rows)
     eps = 1e-6
-    num = np.array([(lg(theta + eps * e)[0] - lg(theta - eps * e)[0])[0] / (2 * eps)
+    num = np.array([(lg(theta + eps * e, rows)[0] - lg(theta - eps * e, rows)[0])[0] / (2 * eps)
                     for e in np.eye(theta.shape[1])[:, None, :]])
     assert np.allclose(g[0], num, atol=1e-7)
 
