@@ -89,7 +89,7 @@ def seed_schedule(first_seed: int, episodes: int) -> list[int]:
 
 @functools.cache
 def prepare_worker_process(die_with_parent: bool = False) -> None:
-    """Once per worker process: one thread per numeric library; optionally die with the parent.
+    """Once per worker process: one thread per numeric library, stdout to stderr; die with the parent.
 
     ``die_with_parent`` asks Linux to SIGKILL this worker when the process that started it dies, so
     a killed bench leaves no orphan burning a core on an episode nobody will record.
@@ -97,6 +97,11 @@ def prepare_worker_process(die_with_parent: bool = False) -> None:
     for name in _ONE_THREAD_ENV:
         os.environ[name] = "1"
     import sys
+
+    # Standard output belongs to the parent's JSON document (``--json -``); native libraries in a
+    # worker (pybullet's EGL plugin, for one) print banners there. Send the worker's fd 1 to stderr.
+    sys.stdout.flush()
+    os.dup2(2, 1)
 
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
