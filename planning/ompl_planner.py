@@ -55,7 +55,7 @@ PLANNERS: dict[str, PlannerInfo] = {
 }
 """Planners by the name users type. Aliases below accept OMPL's spelling (``RRTstar``, ``BITstar``)."""
 
-SIMPLIFY_MODES = (True, False, "fast", "full")
+SIMPLIFY_MODES = (True, False, "fast", "rope", "full")
 
 _ALIASES = {name.lower(): name for name in PLANNERS} | {
     info.ompl_class.lower(): name for name, info in PLANNERS.items()
@@ -126,8 +126,11 @@ def _check_bounds(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[
     return np.clip(q, lower, upper), outside
 
 
-DEFAULT_RANGE_M = 0.5
+DEFAULT_RANGE_M = 0.15
 """RRT-family extension length in the lever-arm metric (m of robot-point travel) when ``motion_step_m`` is set."""
+
+SIMPLIFY_BUDGET_FRACTION = 0.25
+"""Simplification stops after this fraction of the time limit (shortcutting has diminishing returns)."""
 
 REPAIRS = 2
 """Re-plans with half the motion step when a finished path fails the fine re-check (rare with a margin)."""
@@ -172,8 +175,8 @@ def plan(
     ``[min(start, goal) - window_rad, max(start, goal) + window_rad]`` (the +-2 pi wrists): a reach never
     needs the wrist to wind an extra turn, and the sampler then wastes no time there.
 
-    ``time_limit_s`` bounds the solve; simplification gets its own budget of the same length. ``simplify`` is
-    ``True``/``"fast"`` (vertex reduction and rope shortcutting), ``"full"`` (OMPL's whole
+    ``time_limit_s`` bounds the solve; simplification gets :data:`SIMPLIFY_BUDGET_FRACTION` of it on top. ``simplify`` is
+    ``True``/``"fast"`` (vertex reduction), ``"rope"`` (plus rope shortcutting), ``"full"`` (OMPL's whole
     ``PathSimplifier.simplify``) or ``False``. ``max_iterations`` additionally stops the planner after that
     many iterations (makes anytime planners reproducible). With ``try_direct`` the straight joint-space motion
     is checked first and returned when free.
@@ -446,13 +449,17 @@ def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
     if pr.simplify:
         ts = time.perf_counter()
         simplifier = og.PathSimplifier(si)
-        budget = _budget_condition(ob, pr.time_limit_s, None, guard)
+        budget = _budget_condition(ob, SIMPLIFY_BUDGET_FRACTION * pr.time_limit_s, None, guard)
         if pr.simplify == "full":
             simplifier.simplify(path, budget)
-        else:
+        elif pr.simplify == "rope":
             simplifier.reduceVertices(path)
             if not budget():
                 simplifier.ropeShortcutPath(path)
+            if not budget():
+                simplifier.reduceVertices(path)
+        else:  # fast: vertex reduction only (most of the gain for a fraction of the checks)
+            simplifier.reduceVertices(path)
             if not budget():
                 simplifier.reduceVertices(path)
         simplify_time_s = time.perf_counter() - ts

@@ -32,6 +32,9 @@ log = logging.getLogger(__name__)
 PARK_OFFSET_M = np.array([0.0, 0.0, 500.0])
 """Where the twin waits between checks, relative to the robot's base: far outside every camera."""
 
+ATTACHED_PARK_OFFSET_M = PARK_OFFSET_M + np.array([0.0, 0.0, 10.0])
+"""Where an attached sphere waits: clear of the parked twin."""
+
 DEFAULT_MOTION_STEP_M = 0.01
 """Robot-point travel between checked states when planning (see :meth:`CollisionChecker.plan_options`)."""
 
@@ -141,6 +144,7 @@ class CollisionChecker:
         self._hand_links = frozenset(link for link in self._link_names if self._rigid_root(link) == self._arm_joints[-1])
         self._attached_id: int | None = None
         self._lever_arms: np.ndarray | None = None
+        self._last_tcp: tuple[np.ndarray, np.ndarray] | None = None
         self._attached_radius_m = 0.0
         self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
                                                                 physicsClientId=client)])
@@ -198,9 +202,14 @@ class CollisionChecker:
         if not (np.isfinite(radius_m) and radius_m > 0):
             raise ValueError(f"radius_m must be positive, got {radius_m!r}")
         self.detach()
+        # Bullet skips static-static pairs, so the sphere has a (tiny) mass; a fixed constraint holds it at
+        # its parking place while the simulation steps between checks.
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(radius_m), physicsClientId=self.client)
-        self._attached_id = p.createMultiBody(0.0, shape, basePosition=(self._base_pos + PARK_OFFSET_M).tolist(),
-                                              physicsClientId=self.client)
+        park = (self._base_pos + ATTACHED_PARK_OFFSET_M).tolist()
+        self._attached_id = p.createMultiBody(0.01, shape, basePosition=park, physicsClientId=self.client)
+        p.createConstraint(self._attached_id, -1, -1, -1, p.JOINT_FIXED, (0, 0, 0), (0, 0, 0), park,
+                           physicsClientId=self.client)
+        p.changeVisualShape(self._attached_id, -1, rgbaColor=(0, 0, 0, 0), physicsClientId=self.client)
         self._attached_radius_m = float(radius_m)
         self._attached_offset = np.asarray(tcp_offset_m, dtype=float)
         for link in range(-1, p.getNumJoints(self._robot_id, physicsClientId=self.client)):
@@ -227,7 +236,7 @@ class CollisionChecker:
         pos = self._base_pos if active else self._base_pos + PARK_OFFSET_M
         p.resetBasePositionAndOrientation(self.twin_id, pos.tolist(), self._base_orn, physicsClientId=self.client)
         if self._attached_id is not None and not active:
-            p.resetBasePositionAndOrientation(self._attached_id, (self._base_pos + PARK_OFFSET_M).tolist(),
+            p.resetBasePositionAndOrientation(self._attached_id, (self._base_pos + ATTACHED_PARK_OFFSET_M).tolist(),
                                               (0, 0, 0, 1), physicsClientId=self.client)
 
     @contextlib.contextmanager
@@ -244,6 +253,7 @@ class CollisionChecker:
                 self._place(False)
 
     def set_twin_q(self, q: Sequence[float]) -> None:
+        self._last_tcp = None
         p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, [[float(v)] for v in q],
                                    physicsClientId=self.client)
 
@@ -297,6 +307,9 @@ class CollisionChecker:
             if self._attached_id is not None:
                 self._place_attached()
             p.performCollisionDetection(physicsClientId=self.client)
+            tcp = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
+                                 physicsClientId=self.client)[4]
+            self._last_tcp = (q.copy(), np.array(tcp))
             for r in p.getContactPoints(bodyA=self.twin_id, physicsClientId=self.client):
                 if r[8] < margin_m and self._counted(Contact(r), margin_m):
                     return False
@@ -397,7 +410,14 @@ class CollisionChecker:
         return arms
 
     def tcp_position_m(self, q: Sequence[float]) -> np.ndarray:
-        """World TCP position (m) at arm configuration ``q`` (for the fine path re-check)."""
+        """World TCP position (m) at arm configuration ``q`` (for the fine path re-check).
+
+        The re-check asks for the TCP of the state it has just checked: that position was read in the
+        same pass (see :meth:`_check`), so it is returned without placing the twin again.
+        """
+        q = np.asarray(q, dtype=float)
+        if self._last_tcp is not None and np.array_equal(q, self._last_tcp[0]):
+            return self._last_tcp[1].copy()
         return self.tcp_pose(q)[0]
 
     def plan_options(self, motion_step_m: float = DEFAULT_MOTION_STEP_M, window_rad: float | None = math.pi,
