@@ -1,0 +1,53 @@
+"""Reach-query planning benchmark on every shipped scenario (issue 6's must-show figures).
+
+``python -m benchmarks.planning_reach [--queries 100] [--planners RRTConnect,RRT*,PRM,KPIECE1,BIT*]
+[--time-limit 1] [--json PATH]`` runs ``workcell plan-bench``'s query set per scenario and prints, per
+planner: solved fraction, median / p90 planning time (simplification and the 5 mm re-check included),
+median collision checks. Timings depend on machine load: run on a quiet machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from workcell.commands.plan_bench import reach_benchmark
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--queries", type=int, default=100)
+    parser.add_argument("--planners", default="RRTConnect,RRT*,PRM,KPIECE1,BIT*")
+    parser.add_argument("--time-limit", type=float, default=1.0)
+    parser.add_argument("--scenarios", default="apple,citrus")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args(argv)
+    planners = [name.strip() for name in args.planners.split(",")]
+    figures = {}
+    for scenario in args.scenarios.split(","):
+        doc, _, _, total = reach_benchmark(scenario, args.queries, planners, args.time_limit, args.seed)
+        figures[scenario] = {}
+        for name, s in doc["planners"].items():
+            checks = [r["validity_checks"] for r in s["runs"]]
+            row = {"queries": s["queries"], "solved": s["solved"], "solved_fraction": s["solved_fraction"],
+                   "verified": s["verified"], "time_s_median": s["time_s_median"], "time_s_p90": s["time_s_p90"],
+                   "checks_median": float(np.median(checks)) if checks else float("nan"),
+                   "failures": s["failures"]}
+            figures[scenario][name] = row
+            sys.stdout.write(f"{scenario:7s} {name:10s} solved {s['solved']:3d}/{s['queries']:3d} "
+                             f"median {s['time_s_median'] * 1e3:7.1f} ms  p90 {s['time_s_p90'] * 1e3:7.1f} ms  "
+                             f"checks median {row['checks_median']:6.0f}  failures {s['failures']}\n")
+        sys.stdout.write(f"{scenario}: {total:.1f} s in all\n")
+        sys.stdout.flush()
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as handle:
+            json.dump(figures, handle, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
