@@ -8,8 +8,11 @@ camera: fruit of drawn size and shape (triaxial ellipsoids, finely tessellated) 
 that occlude them, brown branches. Both renderers are timed on one core (llvmpipe limited to one
 thread). Truth comes from the bodies and pybullet's segmentation mask and ray tests, for scoring only.
 
-When ``workcell.scene`` is importable, ``--source scene`` scores the real orchard scenes instead, with
-the camera riding the lift at several heights so that fruit fall 0.4-1.2 m from it.
+``--source scene`` (the default) scores the real shipped orchard scenes instead (``workcell.scene.build``
+with the seed): every camera of the platform stack, each frame scored on its own over the fruit
+0.4-1.2 m from that camera, plus how many distinct fruit the merged survey holds. Timings are per frame,
+capture (without the segmentation buffer) and estimation, wall and CPU time, one thread for llvmpipe
+and BLAS; the machine's load average is printed beside them.
 """
 
 from __future__ import annotations
@@ -20,22 +23,27 @@ import sys
 import time
 
 os.environ.setdefault("LP_NUM_THREADS", "1")  # llvmpipe (EGL) on one core, as the goal states
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")  # NumPy's BLAS on one core too
 
 import numpy as np  # noqa: E402
 import pybullet as p  # noqa: E402
 
 from perception.camera import CameraModel, look_at  # noqa: E402
-from perception.capture import capture_with_truth, select_renderer, tiny_renderer  # noqa: E402
+from perception.capture import capture, capture_with_truth, select_renderer, tiny_renderer  # noqa: E402
 from perception.pipeline import perceive_frame  # noqa: E402
 from tests.perception_scenes import add_branch, add_fruit, add_leaf  # noqa: E402
-from workcell.commands.perceive import (  # noqa: E402
-    match_body,
-    perception_settings,
-    species_priors,
-    true_free_space,
-)
+from workcell.commands.perceive import match_body, true_free_space, truth_views  # noqa: E402
 from workcell.output import write_json  # noqa: E402
+from workcell.perception_setup import (  # noqa: E402
+    merge_views,
+    perception_settings,
+    platform_camera,
+    platform_poses,
+    species_priors,
+)
 from workcell.scenario import load_scenario  # noqa: E402
+from workcell.scene import build  # noqa: E402
 
 BANDS = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 1.01))
 
@@ -117,8 +125,6 @@ def run_one(scenario, seed, renderer_name, camera):
         t1 = time.perf_counter()
         percepts = perceive_frame(frame, priors, settings)
         t2 = time.perf_counter()
-        from workcell.commands.perceive import truth_views
-
         views = truth_views(frame, seg, fruits)
         by_body = {f.body_id: f for f in fruits}
         records, fps, matched = [], 0, set()
@@ -138,14 +144,73 @@ def run_one(scenario, seed, renderer_name, camera):
                 free_est=m.free_space, free_true=any(truth_free.values()), species_ok=m.species == f.species))
         truth = [dict(visible=v.visible_fraction, found=b in matched) for b, v in views.items()]
         # Capture is timed without the truth mask's cost by a second, estimation-only capture.
-        from perception.capture import capture
-
         t3 = time.perf_counter()
         capture(client, camera, pose, renderer)
         t4 = time.perf_counter()
         return records, truth, fps, (t4 - t3) + (t2 - t1), t4 - t3
     finally:
         p.disconnect(physicsClientId=client)
+
+
+def run_scene(scenario, seed, renderer_name):
+    """The real shipped scene: every platform camera's frame scored on its own, and the merged survey.
+
+    Returns per-frame records (fruit 0.4-1.2 m from that camera), truth rows, false positives, and the
+    timings of each frame: capture (no segmentation buffer) and estimation, wall and CPU seconds.
+    """
+    client = p.connect(p.DIRECT)
+    try:
+        renderer = select_renderer(client, prefer="egl") if renderer_name == "egl" else tiny_renderer(client)
+        scene = build(client, scenario, np.random.default_rng(seed), seed=seed)
+        camera = platform_camera(scenario)
+        priors, settings = species_priors(scenario), perception_settings(scenario)
+        by_body = {f.body_id: f for f in scene.fruits}
+        records, truth, fps, timing = [], [], 0, []
+        per_camera = []
+        for pose in platform_poses(scenario):
+            w0, c0 = time.perf_counter(), time.process_time()
+            frame = capture(client, camera, pose, renderer)
+            w1, c1 = time.perf_counter(), time.process_time()
+            percepts = perceive_frame(frame, priors, settings)
+            w2, c2 = time.perf_counter(), time.process_time()
+            timing.append(dict(capture_wall=w1 - w0, capture_cpu=c1 - c0, estimate_wall=w2 - w1, estimate_cpu=c2 - c1))
+            per_camera.append(percepts)
+            _, seg = capture_with_truth(client, camera, pose, renderer)  # scoring only
+            views = truth_views(frame, seg, scene.fruits)
+            cam_pos = pose[:3, 3]
+            matched = set()
+            for q in percepts:
+                body = match_body(q, seg, set(by_body))
+                m = q.measurement
+                if body is None or body in matched:
+                    if 0.4 <= np.linalg.norm(np.asarray(m.centre_world_m) - cam_pos) <= 1.2:
+                        fps += 1
+                    continue
+                matched.add(body)
+                f = by_body[body]
+                if not 0.4 <= views[body].distance_m <= 1.2:
+                    continue
+                truth_free = true_free_space(client, f.position_m(), f.true_diameter_m / 2, cam_pos, body,
+                                             settings.measure.free_space)
+                records.append(dict(
+                    visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
+                    pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),
+                    grade_true=scenario.grade_of(f.true_diameter_m), grade_est=scenario.grade_of(m.diameter_m),
+                    free_est=m.free_space, free_true=any(truth_free.values()), species_ok=m.species == f.species))
+            truth += [dict(visible=v.visible_fraction, found=b in matched) for b, v in views.items()
+                      if 0.4 <= v.distance_m <= 1.2]
+        merged = merge_views(per_camera)
+        survey = dict(fruits=len(scene.fruits), merged=len(merged),
+                      distinct=len({_nearest_fruit(q, scene.fruits) for _, q in merged}))
+        return records, truth, fps, timing, survey
+    finally:
+        p.disconnect(physicsClientId=client)
+
+
+def _nearest_fruit(q, fruits):
+    """Scoring only: the id of the true fruit nearest a merged percept (duplicates share one)."""
+    c = np.asarray(q.measurement.centre_world_m)
+    return min(fruits, key=lambda f: float(np.linalg.norm(f.position_m() - c))).id
 
 
 def summarise(records, truth, fps, times):
@@ -179,8 +244,46 @@ def summarise(records, truth, fps, times):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--source", choices=("scene", "synthetic"), default="scene",
+                    help="the shipped orchard scenes (default) or the old synthetic canopy patch")
+    ap.add_argument("--renderers", default="tiny,egl", help="comma-separated; accuracy is reported per renderer")
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args(argv)
+    if args.source == "synthetic":
+        return main_synthetic(args)
+    renderers = [r for r in args.renderers.split(",") if r]
+    report = {}
+    for name in ("apple", "citrus"):
+        scenario = load_scenario(name)
+        report[name] = {}
+        for ren in renderers:
+            records, truth, fps, timing, surveys = [], [], 0, [], []
+            for seed in range(args.seeds):
+                r, t, f, tm, sv = run_scene(scenario, seed, ren)
+                records += r
+                truth += t
+                fps += f
+                timing += tm
+                surveys.append(sv)
+            s = summarise(records, truth, fps, {ren: [x["capture_cpu"] + x["estimate_cpu"] for x in timing]})
+            s["frames"] = len(timing)
+            s["fruit_scored"] = len(records)
+            s["timing_ms_median"] = {k: 1000 * float(np.median([x[k] for x in timing])) for k in timing[0]}
+            s["frame_cpu_ms_median"] = 1000 * float(np.median([x["capture_cpu"] + x["estimate_cpu"] for x in timing]))
+            s["survey"] = {"fruits": sum(x["fruits"] for x in surveys), "merged": sum(x["merged"] for x in surveys),
+                           "distinct_fruit_found": sum(x["distinct"] for x in surveys)}
+            del s["frame_time_s_median"], s["capture_time_s_median"]
+            report[name][ren] = s
+            print(f"== {name} / {ren}: {args.seeds} seeds, {len(timing)} frames (load average "
+                  f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", file=sys.stderr)
+            for k, v in s.items():
+                print(f"  {k}: {v}", file=sys.stderr)
+    write_json(args.json, {"source": "scene", "seeds": args.seeds, "load_average": os.getloadavg()[0],
+                           "scenarios": report})
+    return 0
+
+
+def main_synthetic(args) -> int:
     report = {}
     for name in ("apple", "citrus"):
         scenario = load_scenario(name)

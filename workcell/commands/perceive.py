@@ -1,5 +1,5 @@
-"""``workcell perceive SCENARIO --seed S --json PATH --image PATH``: the platform camera's estimates
-beside the scene's truth, and an annotated picture.
+"""``workcell perceive SCENARIO --seed S --json PATH --image PATH``: the platform camera stack's
+estimates beside the scene's truth, per camera and merged, and an annotated mosaic of the stack.
 
 Estimation sees only the rendered RGB-D frame and the species priors. The truth (the segmentation
 mask, the fruit bodies, pybullet ray tests) is read here afterwards, for scoring only; the helpers
@@ -15,17 +15,23 @@ import cv2
 import numpy as np
 import pybullet as p
 
-from perception.camera import CameraModel
 from perception.capture import Renderer, capture_with_truth, select_renderer
 from perception.free_space import FreeSpaceSettings, approach_directions
-from perception.pipeline import Percept, perceive_frame
+from perception.pipeline import Percept
 from perception.types import Frame
 from workcell.errors import WorkcellError
 from workcell.output import write_image, write_json
 
 # species_priors, perception_settings and platform_pose live in workcell.perception_setup (the episode
 # uses them too); importing them here keeps `from workcell.commands.perceive import ...` working.
-from workcell.perception_setup import perception_settings, platform_pose, species_priors  # noqa: F401
+from workcell.perception_setup import (  # noqa: F401
+    perception_settings,
+    platform_camera,
+    platform_pose,
+    platform_poses,
+    species_priors,
+    survey_views,
+)
 
 log = logging.getLogger(__name__)
 
@@ -156,17 +162,22 @@ def run(args) -> int:
 
 
 def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[dict, np.ndarray]:
-    """Capture from the platform camera, estimate, and score against the scene. Returns (JSON, picture)."""
+    """Survey with every platform camera, merge, and score against the scene. Returns (JSON, picture).
+
+    The survey sees pixels only (:func:`workcell.perception_setup.survey_views`); each camera's
+    segmentation mask is rendered afterwards, for scoring: a merged percept is matched through the
+    mask of the camera whose view was kept.
+    """
     import time
 
-    camera = CameraModel.from_config(scenario.camera.platform, "camera.platform")
-    pose = platform_pose(scenario)
+    camera = platform_camera(scenario)
+    poses = platform_poses(scenario)
     settings = perception_settings(scenario)
     priors = species_priors(scenario)
-    frame, seg = capture_with_truth(client, camera, pose, renderer)
     t0 = time.perf_counter()
-    percepts = perceive_frame(frame, priors, settings)
-    estimation_s = time.perf_counter() - t0
+    survey = survey_views(client, scenario, renderer, priors, settings)
+    survey_s = time.perf_counter() - t0
+    segs = [capture_with_truth(client, camera, pose, renderer)[1] for pose in poses]  # scoring only
 
     chooser = None
     try:
@@ -177,15 +188,21 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
         log.info("no grasp chooser for discrete classes: %s", exc)
 
     fruits = {f.body_id: f for f in scene.fruits}
-    views = truth_views(frame, seg, scene.fruits)
+    views = [truth_views(frame, seg, scene.fruits) for frame, seg in zip(survey.frames, segs, strict=True)]
+    cameras = []
+    for index, (pose, percepts) in enumerate(zip(poses, survey.per_camera, strict=True)):
+        bodies = {match_body(q, segs[index], set(fruits)) for q in percepts}
+        cameras.append({"index": index, "world_from_camera": pose.tolist(), "detections": len(percepts),
+                        "matched": len(bodies - {None}),
+                        "fruit_visible": sum(v.visible_fraction > 0 for v in views[index].values())})
     matched: set[int] = set()
-    detections, false_positives, labels = [], [], []
-    for q in percepts:
+    detections, false_positives = [], []
+    labels: list[list[tuple[Percept, str]]] = [[] for _ in poses]
+    for index, q in survey.merged:
         m = q.measurement
-        body = match_body(q, seg, set(fruits))
-        fruit = fruits.get(body) if body is not None else None
-        attributes = {"a1": list(m.dims_m), "a2": m.weight_kg, "a3": m.volume_m3, "a4": m.rotative,
-                      "a5": m.free_space}
+        body = match_body(q, segs[index], set(fruits))
+        fruit = fruits.get(body) if body is not None and body not in matched else None
+        attributes = m.attributes()
         classes = None
         if chooser is not None:
             classes = chooser.discretize(ObjectAttributes(dims_m=m.dims_m, weight_kg=m.weight_kg,
@@ -193,6 +210,7 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
                                                           free_space=m.free_space))
         entry = {
             "fruit_id": fruit.id if fruit else None,
+            "camera": index,
             "species": m.species,
             "estimated_diameter_m": m.diameter_m,
             "true_diameter_m": fruit.true_diameter_m if fruit else None,
@@ -201,7 +219,7 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
             "attributes": attributes,
             "classes": classes,
             "visible_fraction": m.visible_fraction,
-            "true_visible_fraction": views[body].visible_fraction if fruit else None,
+            "true_visible_fraction": views[index][body].visible_fraction if fruit else None,
             "grade_estimated": scenario.grade_of(m.diameter_m),
             "grade_true": scenario.grade_of(fruit.true_diameter_m) if fruit else None,
             "free_directions": [{"name": c.name, "direction": list(c.direction_world),
@@ -209,27 +227,37 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
             "confidence": m.confidence,
             "flags": list(m.flags),
         }
-        if fruit is not None and body not in matched:
+        if fruit is not None:
             matched.add(body)
             truth = true_free_space(client, np.asarray(fruit.position_m()), fruit.true_diameter_m / 2,
-                                    pose[:3, 3], body, settings.measure.free_space)
+                                    poses[index][:3, 3], body, settings.measure.free_space)
             entry["true_free_space"] = any(truth.values())
-            labels.append(f"{fruit.id} {1000 * m.diameter_m:.1f}mm")
+            labels[index].append((q, f"{fruit.id} {1000 * m.diameter_m:.1f}/{1000 * fruit.true_diameter_m:.1f}"))
         else:
-            false_positives.append({"estimated_position_m": list(m.centre_world_m),
+            false_positives.append({"camera": index, "estimated_position_m": list(m.centre_world_m),
                                     "estimated_diameter_m": m.diameter_m})
-            labels.append(f"? {1000 * m.diameter_m:.1f}mm")
+            labels[index].append((q, f"? {1000 * m.diameter_m:.1f}"))
         detections.append(entry)
-    missed = [{"fruit_id": v.fruit_id, "visible_fraction": v.visible_fraction, "distance_m": v.distance_m}
-              for b, v in views.items() if b not in matched and v.visible_fraction > 0.0]
+    best_view = {}
+    for v_cam in views:
+        for b, v in v_cam.items():
+            if v.visible_fraction > best_view.get(b, (0.0, None))[0]:
+                best_view[b] = (v.visible_fraction, v)
+    missed = [{"fruit_id": v.fruit_id, "visible_fraction": frac, "distance_m": v.distance_m}
+              for b, (frac, v) in best_view.items() if b not in matched and frac > 0.0]
     document = {
-        "renderer": frame.renderer,
-        "camera": {"width_px": camera.width_px, "height_px": camera.height_px, "fov_deg": camera.fov_deg,
-                   "world_from_camera": pose.tolist()},
+        "renderer": renderer.name,
+        "camera": {"width_px": camera.width_px, "height_px": camera.height_px, "fov_deg": camera.fov_deg},
+        "cameras": cameras,
         "detections": detections,
         "missed": missed,
         "false_positives": false_positives,
         "summary": {"detections": len(detections), "matched": len(matched), "fruits": len(scene.fruits),
-                    "estimation_time_s": estimation_s},
+                    "cameras": len(poses), "survey_time_s": survey_s},
     }
-    return document, annotate(frame, percepts, labels)
+    pictures = [annotate(frame, [q for q, _ in lab], [t for _, t in lab])
+                for frame, lab in zip(survey.frames, labels, strict=True)]
+    for index, pic in enumerate(pictures):
+        cv2.putText(pic, f"camera {index} (z = {poses[index][2, 3]:.2f} m), estimate/true mm", (6, 16),
+                    cv2.FONT_HERSHEY_SIMPLEX, 0.45, (255, 255, 255), 1, cv2.LINE_AA)
+    return document, np.vstack(pictures[::-1])  # the highest camera on top
