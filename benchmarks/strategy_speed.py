@@ -22,13 +22,13 @@ from strategy.model import train
 from strategy.tables import ATTRIBUTE_LEVELS, load_table, shipped_table_path
 
 
-def _median_s(fn, repeat: int, number: int = 1) -> float:
+def _median_s(fn, repeat: int, number: int = 1, clock=time.perf_counter) -> float:
     times = []
     for _ in range(repeat):
-        t0 = time.perf_counter()
+        t0 = clock()
         for _ in range(number):
             fn()
-        times.append((time.perf_counter() - t0) / number)
+        times.append((clock() - t0) / number)
     return statistics.median(times)
 
 
@@ -56,6 +56,8 @@ def main() -> None:
         "select_rbf_s": _median_s(lambda: rbf.select(x, y), 1),
         "select_bp_s": _median_s(lambda: bp.select(x, y, np.zeros(len(high)), high, 1), 1),
         "train_with_loo_selection_s": _median_s(lambda: train(table1), 1),
+        # CPU seconds of this process: on a shared machine closer to the quiet wall time than the wall time
+        "train_with_loo_selection_cpu_s": _median_s(lambda: train(table1), 1, clock=time.process_time),
     }
     results["fit_all_three_ms"] = results["fit_pnn_ms"] + results["fit_rbf_ms"] + results["fit_bp_ms"]
     for key, value in results.items():
