@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from strategy import a1_order, fcm, model, model_io, object_space
+from strategy import a1_order, fcm, fruit_rankings, model, model_io, object_space
 from strategy.chooser import GraspChooser, ObjectAttributes
 from strategy.errors import ModelError, TableError
 from strategy.tables import DecisionTable, load_table, shipped_table_path
@@ -150,3 +150,17 @@ def test_model_file_version_and_corruption_are_clear_errors(tmp_path):
         assert info.value.source == str(path)
         expected = fields[name]
         assert (info.value.field is None) if expected is None else info.value.field.startswith(expected), name
+
+
+def test_shipped_fruit_get_the_centripetal_grasps_first(chooser):
+    """docs/strategy.md: fruit are compact; no free space -> rule 3;26 (3, then 4); free space -> 3, 4, 6 tie."""
+    groups = fruit_rankings.rankings(chooser)
+    assert {g.species for g in groups} == {"apple", "orange", "lemon", "mandarin"}
+    for g in groups:
+        if g.classes[:3] != (COMPACT, 1, 1):
+            assert g.species == "apple" and g.count == 1  # the one apple heavier than the a2 boundary
+            continue
+        if g.free_space:
+            assert g.configurations[:3] == (3, 4, 6) and g.posteriors[0] == pytest.approx(1 / 3, abs=1e-3)
+        else:
+            assert g.configurations[:2] == (3, 4) and g.posteriors[0] > 0.99
