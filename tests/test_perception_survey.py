@@ -1,0 +1,106 @@
+"""The platform survey on the real shipped scenes: every camera, merged views, and the perceive command.
+
+TinyRenderer is used because it draws every fruit at its own size (see docs/perception.md on the EGL
+plugin's mesh cache); one seed per scenario keeps this under a minute.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from perception.capture import tiny_renderer
+from perception.pipeline import join_detections, same_fruit
+from workcell.perception_setup import (
+    merge_views,
+    perception_settings,
+    platform_poses,
+    species_priors,
+    survey,
+    survey_views,
+)
+from workcell.scenario import load_scenario
+from workcell.scene import build
+
+
+@pytest.fixture(params=["apple", "citrus"])
+def built(request):
+    scenario = load_scenario(request.param)
+    client = p.connect(p.DIRECT)
+    try:
+        renderer = tiny_renderer(client)
+        scene = build(client, scenario, np.random.default_rng(5), seed=5, with_robot=False)
+        yield client, scenario, scene, renderer
+    finally:
+        p.disconnect(physicsClientId=client)
+
+
+def test_survey_sees_every_fruit_once_and_sizes_it(built):
+    client, scenario, scene, renderer = built
+    priors, settings = species_priors(scenario), perception_settings(scenario)
+    views = survey_views(client, scenario, renderer, priors, settings)
+    assert len(views.frames) == len(platform_poses(scenario)) == len(scenario.camera.platform.stack_heights_m)
+    percepts = views.percepts
+    # Scoring only: the nearest true fruit of every merged percept.
+    truth = {f.id: f for f in scene.fruits}
+    nearest = []
+    for q in percepts:
+        c = np.asarray(q.measurement.centre_world_m)
+        f = min(scene.fruits, key=lambda f: float(np.linalg.norm(f.position_m() - c)))
+        if np.linalg.norm(f.position_m() - c) < 0.01:
+            nearest.append(f.id)
+    assert len(nearest) == len(set(nearest)), "a fruit was reported twice after merging"
+    assert len(set(nearest)) >= 0.9 * len(truth)
+    assert len(nearest) >= len(percepts) - 1  # at most one percept that is no fruit
+    errors = [abs(q.measurement.diameter_m - truth[fid].true_diameter_m)
+              for q, fid in zip(percepts, nearest, strict=False) if q.measurement.visible_fraction > 0.5]
+    assert np.median(errors) < 1.5e-3
+    # survey() is the same list without the per-camera detail.
+    assert len(survey(client, scenario, renderer, priors, settings)) == len(percepts)
+
+
+def test_merge_keeps_the_better_view_and_distinct_fruit(built):
+    client, scenario, scene, renderer = built
+    priors, settings = species_priors(scenario), perception_settings(scenario)
+    views = survey_views(client, scenario, renderer, priors, settings)
+    per_camera = views.per_camera
+    both = [(i, q) for i, qs in enumerate(per_camera) for q in qs]
+    merged = merge_views(per_camera)
+    assert len(merged) <= len(both)
+    for a in range(len(merged)):
+        for b in range(a + 1, len(merged)):
+            assert not same_fruit(merged[a][1].measurement, merged[b][1].measurement)
+    # The same camera list given twice merges to the same fruit.
+    assert len(merge_views(list(per_camera) + list(per_camera))) == len(merged)
+
+
+def test_joined_detection_covers_its_parts(built):
+    client, scenario, scene, renderer = built
+    views = survey_views(client, scenario, renderer, species_priors(scenario), perception_settings(scenario))
+    a, b = views.per_camera[0][0].detection, views.per_camera[0][1].detection
+    joined = join_detections([a, b])
+    assert joined.area_px == a.area_px + b.area_px  # blobs of one frame never share a pixel
+    for det in (a, b):
+        rows, cols = det.pixels()
+        full = joined.full_mask(480, 640)
+        assert full[rows, cols].all()
+
+
+@pytest.mark.parametrize("name", ["apple", "citrus"])
+def test_perceive_command_writes_estimates_beside_truth(tmp_path, name):
+    from workcell.cli import main
+
+    out, image = tmp_path / "p.json", tmp_path / "p.png"
+    assert main(["perceive", name, "--seed", "2", "--json", str(out), "--image", str(image)]) == 0
+    doc = json.loads(out.read_text())
+    assert len(doc["cameras"]) == len(load_scenario(name).camera.platform.stack_heights_m)
+    assert doc["detections"] and image.stat().st_size > 10_000
+    for d in doc["detections"]:
+        assert {"fruit_id", "estimated_diameter_m", "true_diameter_m", "estimated_position_m", "attributes",
+                "visible_fraction", "camera"} <= set(d)
+        assert set(d["attributes"]) == {"a1", "a2", "a3", "a4", "a5"}
+    assert sum(d["fruit_id"] is not None for d in doc["detections"]) >= 0.9 * doc["summary"]["fruits"]
+    assert "missed" in doc and "false_positives" in doc
