@@ -29,7 +29,17 @@ from workcell.commands.perceive import perception_settings, species_priors
 from workcell.contact_monitor import ContactMonitor
 from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose
 from workcell.metrics import FruitRecord, summarize
-from workcell.pick import PULL_BACK_M, TWIST_RAD, Mover, StageClock, candidate_approaches, wrist_reading_n
+from workcell.pick import (
+    APPROACH_SPEED_SCALE,
+    DETACH_SPEED_SCALE,
+    PULL_BACK_M,
+    TWIST_RAD,
+    WEIGH_SETTLE_S,
+    Mover,
+    StageClock,
+    candidate_approaches,
+    wrist_reading_n,
+)
 from workcell.scenario import Scenario, load_scenario
 from workcell.scene import Scene, build
 from workcell.sim import connect
@@ -49,14 +59,32 @@ __all__ = ["Episode", "EpisodeResult", "run_episode", "summarize"]
 
 @dataclass
 class Target:
-    """A fruit the robot has seen and means to pick (perception only)."""
+    """A fruit the robot has seen and is picking: what perception says, and the pick's bookkeeping."""
 
     index: int
     percept: Percept
+    record: FruitRecord
+    fruit: Any = None
+    """The true fruit behind the percept: scoring only, never read by the robot's decisions."""
+    t0_sim: float = 0.0
+    t0_wall: float = 0.0
+    monitor: ContactMonitor | None = None
+    approach: Any = None
+    ranking: Ranking | None = None
+    wrist_rgb: np.ndarray | None = None
+    attempted: bool = False
 
     @property
     def centre_m(self) -> np.ndarray:
         return np.asarray(self.percept.measurement.centre_world_m, dtype=float)
+
+    @property
+    def measurement(self):
+        return self.percept.measurement
+
+    @property
+    def fruit_id(self) -> str:
+        return self.record.id
 
 
 @dataclass
@@ -69,6 +97,8 @@ class AttemptResult:
     """Where it ended: "reach", "approach", "grasp", "detach", "place", or "done"."""
     reason: str = ""
     unreachable: bool = False
+    outcome: str = ""
+    """The fruit's outcome so far (picked, dropped, damaged, missed, unreachable)."""
 
 
 @dataclass
@@ -134,12 +164,15 @@ class Episode:
         self.ft_joint = self.robot.joint_index("palm_joint")
         p.enableJointForceTorqueSensor(self.robot.body_id, self.ft_joint, True, physicsClientId=self.client)
         self.records: dict[str, FruitRecord] = {}
-        self.picked_percepts: list[np.ndarray] = []
-        self.failed_percepts: list[np.ndarray] = []
+        self.handled_centres: list[np.ndarray] = []
+        self.current: Target | None = None
+        self._last_wrist_rgb: np.ndarray | None = None
         self.events: list[dict[str, Any]] = []
         self.false_positive_count = 0
         self.wall_t0 = time.perf_counter()
         self.sim_t0 = self.sim.sim_time_s
+        ready = self.robot.spec.keyframes["ready"]
+        self.robot.set_arm_q(ready)  # the episode starts with the arm at its ready pose
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         self._settle(0.5)
         if self.video_path is not None:
@@ -192,6 +225,7 @@ class Episode:
         with self.clock.timed("perception"):
             world_from_camera = self.robot.world_from_link(self.robot.spec.wrist_camera_link)
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
+            self._last_wrist_rgb = frame.rgb
             percepts = perceive_frame(frame, self.priors, self.settings)
         best, best_d = None, MATCH_RADIUS_M
         for q in percepts:
@@ -199,19 +233,6 @@ class Episode:
             if d < best_d and "cut_by_border" not in q.measurement.flags:
                 best, best_d = q, d
         return best
-
-    def next_target(self) -> Target | None:
-        """The nearest not-yet-handled fruit the platform camera sees (the lift axis counts double)."""
-        done = self.picked_percepts + self.failed_percepts
-        candidates = [q for q in self.survey() if all(
-            np.linalg.norm(np.asarray(q.measurement.centre_world_m) - c) > MATCH_RADIUS_M for c in done)]
-        if not candidates:
-            return None
-        here = self.robot.tcp_pose().position_m
-        weights = np.array([1.0, 1.0, 2.0])
-        best = min(candidates, key=lambda q: float(np.linalg.norm(
-            (np.asarray(q.measurement.centre_world_m) - here) * weights)))
-        return Target(len(done), best)
 
     def choose(self, percept: Percept) -> Ranking:
         m = percept.measurement
@@ -221,111 +242,157 @@ class Episode:
 
     # --- one fruit ------------------------------------------------------------------------------------
 
-    def pick(self, target: Target) -> FruitRecord:
-        """The paper's loop for one fruit: choose, try, and on failure look again and take the next-ranked."""
-        t0_sim, t0_wall = self.sim.sim_time_s, time.perf_counter()
-        fruit = self._truth_of(target.centre_m)
-        record = self._record_for(fruit, target)
-        percept = target.percept
-        ranking = self.choose(percept)
-        record.reason = ranking.reason
-        monitor = None
-        if fruit is not None:
-            monitor = ContactMonitor(self.client, self.robot.body_id, fruit.body_id, fruit.true_diameter_m / 2)
-            self.sim.add_hook(monitor)
-        outcome = "missed"
-        try:
-            for attempt in range(self.scenario.episode.max_attempts):
-                configuration = ranking.configurations[attempt % len(ranking.configurations)]
-                record.attempts = attempt + 1
-                record.configurations_tried.append(configuration)
-                record.configuration = configuration
-                result = self.attempt(percept, configuration, record)
-                if result.ok:
-                    outcome = "picked"
-                    break
+    def next_target(self) -> Target | None:
+        """Finish the current fruit, then survey and reach the next one: the hand waits at its pre-grasp
+        pose with a fresh wrist-camera look and the chooser's ranking. Fruit that cannot be reached are
+        recorded as such on the way. None when nothing is left to pick."""
+        self._finish_current()
+        while self.sim.sim_time_s - self.sim_t0 < self.scenario.episode.max_duration_s:
+            percept = self._nearest_unhandled()
+            if percept is None:
+                return None
+            target = self._begin(percept)
+            reached = self._reach(target)
+            if reached.ok:
+                return target
+            target.record.failures.append(f"{reached.stage}: {reached.reason}")
+            self._finish_current("unreachable" if reached.unreachable else "missed")
+        return None
+
+    def attempt(self, configuration: int) -> AttemptResult:
+        """One grasp of the current target with ``configuration``, from its pre-grasp pose."""
+        target = self.current
+        if target is None:
+            raise RuntimeError("no current target: call next_target() first")
+        record = target.record
+        record.attempts += 1
+        record.configurations_tried.append(configuration)
+        record.configuration = configuration
+        if target.attempted:  # the paper's loop: back to the pre-grasp pose, look again
+            again = self._return_and_look(target)
+            if not again.ok:
+                result = AttemptResult(configuration, False, again.stage, again.reason, outcome="missed")
                 record.failures.append(f"{result.stage}: {result.reason}")
-                if result.unreachable:
-                    outcome = "unreachable"
-                    break
-                if fruit is not None and not fruit.attached:
-                    outcome = "dropped"  # detached but lost: it is on the ground now
-                    break
-                # the paper's loop: extract the attributes again and take the next-ranked configuration
-                again = self.look_closer(target.centre_m)
-                if again is not None:
-                    percept = again
-        finally:
-            if monitor is not None:
-                self.sim.remove_hook(monitor)
-        self._retreat_to_safe()
-        if fruit is not None:
-            record.max_contact_force_n = monitor.max_force_n
-            record.max_contact_pressure_pa = monitor.max_pressure_pa
-            landed = [b.grade for b in self.scene.bins if fruit.id in b.contents()]
-            record.bin_landed = landed[0] if landed else None
-            if outcome == "picked" and record.bin_landed is None:
-                outcome = "dropped"
-            if outcome in ("picked", "dropped") and (
-                    monitor.max_pressure_pa > self.scenario.episode.bruise_pressure_limit_pa):
-                outcome = "damaged"
-        elif outcome == "picked":
-            outcome = "dropped"
-        record.outcome = outcome
-        record.cycle_time_s = self.sim.sim_time_s - t0_sim
-        record.wall_time_s = time.perf_counter() - t0_wall
-        (self.picked_percepts if outcome == "picked" else self.failed_percepts).append(target.centre_m)
+                return result
+        target.attempted = True
+        result = self._grasp_and_place(target, configuration)
+        if not result.ok:
+            record.failures.append(f"{result.stage}: {result.reason}")
+        result.outcome = self._score(target, result)
+        return result
+
+    def pick(self, target: Target) -> FruitRecord:
+        """The paper's loop for one reached fruit: the ranked configurations in turn, up to the limit."""
+        for k in range(self.scenario.episode.max_attempts):
+            configuration = target.ranking.configurations[k % len(target.ranking.configurations)]
+            result = self.attempt(configuration)
+            if result.ok or result.outcome in ("dropped", "damaged"):
+                break
+        record = target.record
+        self._finish_current()
         return record
 
-    def attempt(self, percept: Percept, configuration: int, record: FruitRecord | None = None) -> AttemptResult:
-        """Reach, look closer, preshape, approach, close, detach, weigh and place, with one configuration."""
-        m = percept.measurement
-        centre = np.asarray(m.centre_world_m, dtype=float)
-        radius = m.diameter_m / 2
-        fruit_body = self._body_near(centre)  # which body the fingers touch (tactile), for the allowance
-        approaches = candidate_approaches(centre, radius, m.free_directions)
+    # --- the steps of a pick --------------------------------------------------------------------------
+
+    def _nearest_unhandled(self) -> Percept | None:
+        """The nearest fruit the platform cameras see that was not handled yet (the lift axis counts double)."""
+        done = self.handled_centres
+        candidates = [q for q in self.survey() if all(
+            np.linalg.norm(np.asarray(q.measurement.centre_world_m) - c) > MATCH_RADIUS_M for c in done)]
+        if not candidates:
+            return None
+        here = self.robot.tcp_pose().position_m
+        weights = np.array([1.0, 1.0, 2.0])
+        return min(candidates, key=lambda q: float(np.linalg.norm(
+            (np.asarray(q.measurement.centre_world_m) - here) * weights)))
+
+    def _begin(self, percept: Percept) -> Target:
+        centre = np.asarray(percept.measurement.centre_world_m, dtype=float)
+        fruit = self._truth_of(centre)  # scoring only
+        record = self._record_for(fruit, percept)
+        target = Target(len(self.handled_centres), percept, record=record, fruit=fruit,
+                        t0_sim=self.sim.sim_time_s, t0_wall=time.perf_counter())
+        self.handled_centres.append(centre)
+        if fruit is not None:
+            target.monitor = ContactMonitor(self.client, self.robot.body_id, fruit.body_id, fruit.true_diameter_m / 2)
+            self.sim.add_hook(target.monitor)
+        self.current = target
+        return target
+
+    def _reach(self, target: Target) -> AttemptResult:
+        """IK on every free approach direction, plan and move to the first pre-grasp pose that works,
+        then look closer with the wrist camera and rank the configurations."""
+        m = target.percept.measurement
+        approaches = candidate_approaches(np.asarray(m.centre_world_m), m.diameter_m / 2, m.free_directions)
         if not approaches:
-            return AttemptResult(configuration, False, "reach", "perception found no free approach direction",
-                                 unreachable=True)
+            return AttemptResult(0, False, "reach", "perception found no free approach direction", unreachable=True)
         if self.hand.configuration != TRAVEL_CONFIGURATION:
             self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         checker = self.mover.checker()
         try:
-            chosen, q_pre = None, None
+            goals = []
             for a in approaches:
                 res = self.mover.ik(checker, a.pre_grasp, [self.robot.arm_q(), *self._ik_seeds()])
-                if not res.ok:
-                    continue
-                chosen, q_pre = a, res.q
-                break
-            if chosen is None:
-                return AttemptResult(configuration, False, "reach", "no verified IK for any free approach",
-                                     unreachable=True)
-            move = self.mover.plan_to(checker, q_pre)
+                if res.ok:
+                    goals.append((a, res.q))
+            if not goals:
+                return AttemptResult(0, False, "reach", "no verified IK for any free approach", unreachable=True)
+            move = None
+            for a, q in goals:
+                move = self.mover.plan_to(checker, q)
+                if move.ok:
+                    target.approach = a
+                    break
         finally:
             checker.close()
         if not move.ok:
-            return AttemptResult(configuration, False, "reach", move.reason)
+            return AttemptResult(0, False, "reach", move.reason)
+        self._look(target)
+        target.ranking = self.choose(target.percept)
+        target.record.reason = target.ranking.reason
+        return AttemptResult(0, True, "reach")
 
-        # a closer look with the wrist camera refines size and centre before the approach
-        closer = self.look_closer(centre)
+    def _look(self, target: Target) -> None:
+        """The wrist camera's close look refines the fruit's size and centre (kept when it finds the fruit)."""
+        closer = self.look_closer(target.centre_m)
         if closer is not None:
-            m = closer.measurement
-            centre = np.asarray(m.centre_world_m, dtype=float)
-            radius = m.diameter_m / 2
-            if record is not None:
-                record.estimated_diameter_m = m.diameter_m
+            target.percept = closer
+            target.record.estimated_diameter_m = closer.measurement.diameter_m
+        target.wrist_rgb = self._last_wrist_rgb
+
+    def _return_and_look(self, target: Target) -> AttemptResult:
+        """After a failed grasp: hand open, straight back to the pre-grasp pose, a fresh look."""
+        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
+        checker = self.mover.checker(margin_m=0.0)
+        try:
+            path, why = self.mover.straight(checker, self.robot.arm_q(), target.approach.pre_grasp, check=False)
+        finally:
+            checker.close()
+        if path is None:
+            return AttemptResult(0, False, "reach", why)
+        self.mover.execute(path, velocity_scale=0.5)
+        self._look(target)
+        return AttemptResult(0, True, "reach")
+
+    def _grasp_and_place(self, target: Target, configuration: int) -> AttemptResult:
+        """Preshape, approach, close, detach, weigh and place, with one configuration."""
+        m = target.percept.measurement
+        centre = np.asarray(m.centre_world_m, dtype=float)
+        radius = m.diameter_m / 2
+        chosen = target.approach
+        fruit_body = self._body_near(centre)  # the body at the point the hand goes to (what the pads will feel)
+        tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
         self.hand.preshape(configuration, self.sim)
         grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
-        target = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
-        checker = self.mover.checker(target=target, margin_m=0.0)
+        allowance = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
+        checker = self.mover.checker(target=allowance)
         try:
             path, why = self.mover.straight(checker, self.robot.arm_q(), grasp, check=False)
         finally:
             checker.close()
         if path is None:
             return AttemptResult(configuration, False, "approach", why)
-        self.mover.execute(path, velocity_scale=0.35)
+        self.mover.execute(path, velocity_scale=APPROACH_SPEED_SCALE)
 
         state = self.hand.close(self.scenario.episode.grip_force_n, self.sim)
         touching = self._fingers_touching()
@@ -335,11 +402,11 @@ class Episode:
 
         # detach: pull back along the approach, twisting (apples) or clipped first (citrus)
         fruit = self.scene.fruit_of_body(fruit_body) if fruit_body is not None else None
-        tare = self._tare_n
-        if fruit is not None and fruit.detach_method == "clip" and fruit.attached:
+        clip = fruit is not None and fruit.detach_method == "clip"
+        if clip and fruit.attached:
             self.scene.clip(fruit.id)  # the clipper on the hand cuts the stem while the fingers hold
         back = TcpPose(grasp.position_m - chosen.approach_world * PULL_BACK_M, grasp.quaternion_xyzw)
-        checker = self.mover.checker(allowed=(fruit_body,) if fruit_body is not None else (), margin_m=0.0)
+        checker = self.mover.checker(allowed=(fruit_body,) if fruit_body is not None else ())
         try:
             path, why = self.mover.straight(checker, self.robot.arm_q(), back, check=False)
         finally:
@@ -347,39 +414,66 @@ class Episode:
         if path is None:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", why)
-        if fruit is None or fruit.detach_method != "clip":
+        if not clip:
             path = path.copy()
             path[:, 6] += np.linspace(0.0, TWIST_RAD, len(path))
-        self.mover.execute(path, velocity_scale=0.25)
-        self._settle(0.25)
+        self.mover.execute(path, velocity_scale=DETACH_SPEED_SCALE)
+        self._settle(WEIGH_SETTLE_S)
         if self._fingers_touching() < 2:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", "the fruit slipped out of the hand")
-        # the palm joint's reaction grows by the fruit's weight (pybullet reports the child's pull on the joint)
-        weight_n = float(wrist_reading_n(self.robot, self.ft_joint)[2] - tare[2]) if tare is not None else float("nan")
-        mass_kg = weight_n / GRAVITY_M_S2
-        if record is not None:
-            record.estimated_mass_kg = mass_kg
+        # the palm joint's reaction grows by the fruit's weight (the child's pull on the joint)
+        mass_kg = float(wrist_reading_n(self.robot, self.ft_joint)[2] - tare[2]) / GRAVITY_M_S2
+        target.record.estimated_mass_kg = mass_kg
         if not (0.3 * m.weight_kg < mass_kg < 3.0 * m.weight_kg):
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach",
                                  f"the wrist reads {mass_kg * 1000:.0f} g, not a free fruit of ~{m.weight_kg * 1000:.0f} g")
-
         diameter = self._fused_diameter(m, mass_kg)
         grade = self.scenario.grade_of(diameter)
-        if record is not None:
-            record.estimated_diameter_m = diameter
-            record.grade_assigned = grade
+        target.record.estimated_diameter_m = diameter
+        target.record.grade_assigned = grade
         placed = self._place(grade, fruit_body)
         if not placed.ok:
+            self.hand.open(self.sim)
             return AttemptResult(configuration, False, "place", placed.reason)
         return AttemptResult(configuration, True, "done")
 
-    # --- helpers --------------------------------------------------------------------------------------
+    def _score(self, target: Target, result: AttemptResult) -> str:
+        """The fruit's outcome after an attempt, from the truth (scoring only)."""
+        fruit = target.fruit
+        if fruit is None:
+            return "missed"
+        landed = [b.grade for b in self.scene.bins if fruit.id in b.contents()]
+        target.record.bin_landed = landed[0] if landed else None
+        damaged = target.monitor.max_pressure_pa > self.scenario.episode.bruise_pressure_limit_pa
+        if landed:
+            return "damaged" if damaged else "picked"
+        if not fruit.attached:
+            return "damaged" if damaged else "dropped"
+        return "missed"
 
-    @property
-    def _tare_n(self) -> np.ndarray | None:
-        return getattr(self, "_tare", None)
+    def _finish_current(self, outcome: str | None = None) -> None:
+        """Close the books on the current target: its outcome, loads, and cycle time."""
+        target = self.current
+        if target is None:
+            return
+        self.current = None
+        if target.monitor is not None:
+            self.sim.remove_hook(target.monitor)
+        record = target.record
+        if outcome is None:
+            outcome = self._score(target, AttemptResult(record.configuration or 0, False, "done"))
+        record.outcome = outcome
+        if target.monitor is not None:
+            record.max_contact_force_n = target.monitor.max_force_n
+            record.max_contact_pressure_pa = target.monitor.max_pressure_pa
+        record.cycle_time_s = self.sim.sim_time_s - target.t0_sim
+        record.wall_time_s = time.perf_counter() - target.t0_wall
+        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
+        self.events.append({"fruit": record.id, "outcome": outcome, "sim_time_s": self.sim.sim_time_s})
+
+    # --- helpers --------------------------------------------------------------------------------------
 
     def _fused_diameter(self, m, mass_kg: float) -> float:
         """Vision diameter and the diameter the weighed mass implies, weighted by their uncertainties."""
@@ -397,7 +491,9 @@ class Episode:
         from workcell.pick import MoveResult
 
         bin_ = self.scene.bin_for_grade(grade)
-        pose = drop_pose(bin_.drop_point_m(0.12))
+        point = bin_.drop_point_m(0.12)
+        shoulder = self.robot.link_pose("shoulder_link").position_m
+        pose = drop_pose(point, point - shoulder)
         allowed = (fruit_body,) if fruit_body is not None else ()
         checker = self.mover.checker(allowed=allowed)
         try:
@@ -416,12 +512,6 @@ class Episode:
         self.hand.open(self.sim)
         self._settle(0.4)
         return MoveResult(True)
-
-    def _retreat_to_safe(self) -> None:
-        """After a pick: hand open and tared for the next reach (tare: the sensor with an empty hand)."""
-        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
-        self._settle(0.1)
-        self._tare = wrist_reading_n(self.robot, self.ft_joint)
 
     def _settle(self, duration_s: float) -> None:
         from workcell.motion import hold
@@ -458,8 +548,8 @@ class Episode:
                 best, best_d = f, d
         return best
 
-    def _record_for(self, fruit, target: Target) -> FruitRecord:
-        m = target.percept.measurement
+    def _record_for(self, fruit, percept: Percept) -> FruitRecord:
+        m = percept.measurement
         if fruit is None:
             self.false_positive_count += 1
             return FruitRecord(id=f"fp{self.false_positive_count:02d}", species=m.species, true_diameter_m=float("nan"),
@@ -484,16 +574,14 @@ class Episode:
     def run(self, progress=None) -> EpisodeResult:
         if self.client is None:
             self.reset()
-        self._retreat_to_safe()
-        limit = self.scenario.episode.max_duration_s
-        while self.sim.sim_time_s - self.sim_t0 < limit:
+        while True:
             target = self.next_target()
             if target is None:
                 break
             record = self.pick(target)
-            self.events.append({"fruit": record.id, "outcome": record.outcome, "sim_time_s": self.sim.sim_time_s})
             if progress is not None:
                 progress(record)
+        self._finish_current()
         return self.result()
 
     def result(self) -> EpisodeResult:

@@ -90,9 +90,12 @@ def approach_poses(name: str, centre_world_m: np.ndarray, from_direction_world: 
     return ApproachPoses(name, approach, pre, grasp)
 
 
-def drop_pose(point_world_m: np.ndarray) -> TcpPose:
-    """The hand over a bin, palm facing down (approach = world -z), thumb toward world +x."""
-    rotation = world_from_tcp_rotation(np.array([0.0, 0.0, -1.0]), up_hint=np.array([-1.0, 0.0, 0.0]))
+def drop_pose(point_world_m: np.ndarray, outward_world: np.ndarray) -> TcpPose:
+    """The hand over a bin as it carries the fruit: approach axis level and pointing ``outward_world``,
+    thumb below. Opening the fingers lets the fruit roll off the thumb and drop; no wrist turn needed."""
+    outward = np.asarray(outward_world, dtype=float).copy()
+    outward[2] = 0.0
+    rotation = world_from_tcp_rotation(outward / np.linalg.norm(outward))
     return TcpPose(np.asarray(point_world_m, dtype=float), quaternion_from_rotation(rotation))
 
 

@@ -36,6 +36,12 @@ OPEN_HAND_REACH_M = 0.085
 TWIST_RAD = np.pi / 2
 """Apple detachment: the wrist turns this much while pulling back (pull-and-twist, as pickers do)."""
 PULL_BACK_M = 0.10
+APPROACH_SPEED_SCALE = 0.5
+"""Fraction of the joint speed limits for the straight approach into the canopy."""
+DETACH_SPEED_SCALE = 0.6
+"""Pull-and-twist is slow, so the stem (not the grip) is what gives."""
+WEIGH_SETTLE_S = 0.25
+"""Hold still this long before reading the wrist force-torque sensor."""
 
 
 @dataclass
@@ -97,9 +103,16 @@ class Mover:
     def ik(self, checker: CollisionChecker, pose: TcpPose, seeds: list[np.ndarray]):
         """A verified, collision-free q for ``pose``: closed-form UR solutions first, then ``seeds``."""
         with self.clock.timed("planning"), checker.session():
-            analytic = self.analytic_seeds(pose, seeds[0] if seeds else self.robot.arm_q())
+            analytic = self.analytic_seeds(pose, self.working_reference())
             return solve_ik(checker, pose.position_m, pose.quaternion_xyzw, analytic + list(seeds), self.rng,
-                            checker.is_valid, random_seeds=4, stop_after=3, refinements=1)
+                            checker.is_valid, random_seeds=4, stop_after=6, refinements=1)
+
+    def working_reference(self) -> np.ndarray:
+        """The arm posture family every working pose should stay near: the "ready" keyframe's elbow and
+        wrist branch (short moves between fruit and bins, no elbow flips), at the current lift height."""
+        ready = np.asarray(self.robot.spec.keyframes["ready"], dtype=float).copy()
+        ready[0] = self.robot.arm_q()[0]
+        return ready
 
     def analytic_seeds(self, pose: TcpPose, reference_q: np.ndarray, lift_offsets_m=(0.0, -0.2, 0.2, -0.4, 0.4)):
         """Closed-form UR5e solutions for the TCP pose at a few lift heights around the target's, nearest first."""
