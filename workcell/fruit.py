@@ -370,17 +370,35 @@ class DetachEvent:
 
 
 class StemMonitor:
-    """A :class:`~workcell.sim.Simulation` hook that breaks stems loaded beyond their thresholds."""
+    """A :class:`~workcell.sim.Simulation` hook that breaks stems loaded beyond their thresholds.
+
+    Reading a stem costs a pybullet call, so a stem whose load is close to its static load (tension
+    within ``QUIET_FRACTION`` of its break force from the fruit's weight, twist under that fraction of
+    its break torque) is re-read only every ``QUIET_RECHECK_S``; any other stem is read every step.
+    A quiet stem that turns loaded is therefore seen at most ``QUIET_RECHECK_S`` late, and from then
+    on it is filtered step by step (the unobserved gap is credited only at the quiet level, so a
+    one-step impulse spike never counts for more than one step).
+    """
+
+    QUIET_FRACTION = 0.2
+    QUIET_RECHECK_S = 1.0 / 60.0
 
     def __init__(self, client: int, fruits: list[Fruit], time_step_s: float) -> None:
         self.client = client
         self.fruits = fruits
         self.events: list[DetachEvent] = []
-        self._alpha = 1.0 - math.exp(-time_step_s / FILTER_TIME_S)
+        alpha = 1.0 - math.exp(-time_step_s / FILTER_TIME_S)
+        self._interval = max(1, round(self.QUIET_RECHECK_S / time_step_s))
+        self._alpha_after = [1.0 - (1.0 - alpha) ** k for k in range(self._interval + 1)]
         # Plain lists, not numpy: this runs every physics step and scalar numpy indexing is slow.
-        self._force = [f.mass_kg * 9.81 for f in fruits]  # start at the static load: no false transient
+        self._static = [(f.mass_kg + 2 * KNUCKLE_MASS_KG) * 9.81 for f in fruits]
+        self._force = list(self._static)  # start at the static load: no false transient
         self._torque = [0.0] * len(fruits)
         self._thresholds = [(f.detach_force_n, f.detach_torque_nm) for f in fruits]
+        self._quiet = [(self.QUIET_FRACTION * f.detach_force_n, self.QUIET_FRACTION * f.detach_torque_nm)
+                       for f in fruits]
+        self._due = [0] * len(fruits)
+        self._last = [0] * len(fruits)
         self._index = {f.id: i for i, f in enumerate(fruits)}
 
     def filtered(self, fruit: Fruit) -> tuple[float, float]:
@@ -389,18 +407,30 @@ class StemMonitor:
         return self._force[i], self._torque[i]
 
     def __call__(self, sim: Simulation) -> None:
-        alpha = self._alpha
+        step = sim.steps
         forces, torques, thresholds = self._force, self._torque, self._thresholds
+        due, last, alpha_after, interval = self._due, self._last, self._alpha_after, self._interval
         state_of = p.getConstraintState
         client = self.client
         for i, fruit in enumerate(self.fruits):
+            if due[i] > step:
+                continue
             stem = fruit.stem
             if stem is None:
                 continue
             s = state_of(stem, physicsClientId=client)
             tension = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+            twist = abs(s[5])
+            quiet_force, quiet_torque = self._quiet[i]
+            if abs(tension - self._static[i]) < quiet_force and twist < quiet_torque:
+                alpha = alpha_after[min(step - last[i], interval)] if last[i] else alpha_after[1]
+                due[i] = step + interval
+            else:
+                alpha = alpha_after[1]
+                due[i] = step + 1
+            last[i] = step
             force = forces[i] = forces[i] + alpha * (tension - forces[i])
-            torque = torques[i] = torques[i] + alpha * (abs(s[5]) - torques[i])
+            torque = torques[i] = torques[i] + alpha * (twist - torques[i])
             force_limit, torque_limit = thresholds[i]
             if force > force_limit:
                 self._detach(fruit, sim.sim_time_s, "pull", force, torque)

@@ -180,28 +180,30 @@ def grow_spur(tree: TreeGeometry, anchor_m: np.ndarray) -> tuple[np.ndarray, flo
     return closest[i], float(dist[i])
 
 
-def random_unit_quaternion(rng: np.random.Generator) -> tuple[float, float, float, float]:
-    q = rng.normal(size=4)
-    q /= np.linalg.norm(q)
-    return float(q[0]), float(q[1]), float(q[2]), float(q[3])
+def rotation_matrices(quat_xyzw: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) rotation matrices of (N, 4) unit quaternions (x, y, z, w)."""
+    x, y, z, w = (quat_xyzw[:, k] for k in range(4))
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=1),
+    ], axis=1)
 
 
-def draw_leaf(cfg: LeafConfig, rng: np.random.Generator) -> tuple[np.ndarray, tuple[float, float, float, float]]:
-    """Semi-axes and orientation of one leaf cluster (70-130 % of the configured size, any orientation)."""
-    return 0.5 * np.asarray(cfg.size_m) * rng.uniform(0.7, 1.3, size=3), random_unit_quaternion(rng)
+def segments_cross_ellipsoids(a: np.ndarray, b: np.ndarray, centres: np.ndarray, semi_axes: np.ndarray,
+                              quat_xyzw: np.ndarray) -> np.ndarray:
+    """(N ellipsoids, M segments) booleans: does segment ``a[m]-b[m]`` pass through ellipsoid ``n``?
 
-
-def segments_cross_ellipsoid(a: np.ndarray, b: np.ndarray, centre: np.ndarray, semi_axes: np.ndarray,
-                             quat_xyzw: tuple[float, float, float, float]) -> np.ndarray:
-    """Which segments ``a[i]-b[i]`` pass through the ellipsoid (exact: mapped onto the unit sphere)."""
-    x, y, z, w = quat_xyzw
-    rot = np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-                    [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-                    [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
-    ua = ((a - centre) @ rot) / semi_axes  # world -> leaf frame -> unit sphere
-    ub = ((b - centre) @ rot) / semi_axes
-    dist, _ = segment_point_distance(ua, ub, np.zeros(3))
-    return dist < 1.0
+    Exact: both ends are mapped into the ellipsoid's frame and scaled onto the unit sphere, where the
+    question is whether the segment comes closer than 1 to the origin.
+    """
+    rot = rotation_matrices(quat_xyzw)  # body -> world; rows of rot^T map world -> body
+    ua = np.einsum("nmk,nkj->nmj", a[None, :, :] - centres[:, None, :], rot) / semi_axes[:, None, :]
+    ub = np.einsum("nmk,nkj->nmj", b[None, :, :] - centres[:, None, :], rot) / semi_axes[:, None, :]
+    d = ub - ua
+    t = np.clip(-np.einsum("nmk,nmk->nm", ua, d) / np.maximum(np.einsum("nmk,nmk->nm", d, d), 1e-18), 0.0, 1.0)
+    closest = ua + t[..., None] * d
+    return np.einsum("nmk,nmk->nm", closest, closest) < 1.0
 
 
 # --- bodies --------------------------------------------------------------------------------------

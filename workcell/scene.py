@@ -24,12 +24,11 @@ from workcell.orchard import (
     TreeGeometry,
     create_leaf_bodies,
     create_wood_body,
-    draw_leaf,
     fruiting_wall_trees,
     grow_spur,
     round_canopy_tree,
     segment_point_distance,
-    segments_cross_ellipsoid,
+    segments_cross_ellipsoids,
 )
 from workcell.scenario import Scenario
 from workcell.sim import Simulation
@@ -364,7 +363,12 @@ def _clear_of_wood(trees: list[TreeGeometry], centre: np.ndarray, radius: float,
 
 def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
                   placed: list[tuple[FruitTraits, np.ndarray, float]], rng: np.random.Generator) -> None:
-    """Leaf clusters along the wood (and on the crown's shell for a round canopy)."""
+    """Leaf clusters along the wood (and on the crown's shell for a round canopy), drawn in batches.
+
+    A candidate is kept when it neither swallows a fruit nor crosses the sight line from the fruit's
+    nearest platform camera to the fruit's centre (when ``keep_fruit_centres_visible``); rejected
+    candidates are redrawn, up to ``ATTEMPTS_PER_LEAF`` rounds.
+    """
     cfg = scenario.orchard.leaves
     if cfg.clusters == 0:
         return
@@ -372,11 +376,8 @@ def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
     radii = np.array([t.bounding_radius_m for t, _, _ in placed])
     cameras = np.array([pos for pos, _ in scenario.camera.platform.poses()])
     # Each fruit is kept in sight of the platform camera nearest to it (a mast may carry several).
-    if len(centres):
-        nearest = np.argmin(np.linalg.norm(centres[:, None, :] - cameras[None, :, :], axis=2), axis=1)
-        camera = cameras[nearest]
-    else:
-        camera = np.zeros((0, 3))
+    nearest = np.argmin(np.linalg.norm(centres[:, None, :] - cameras[None, :, :], axis=2), axis=1)
+    camera = cameras[nearest] if len(centres) else np.zeros((0, 3))
     lengths = []
     for tree in trees:
         a, b, _ = tree.arrays()
@@ -386,39 +387,58 @@ def _place_leaves(scenario: Scenario, trees: list[TreeGeometry],
     per_tree[: cfg.clusters - per_tree.sum()] += 1
     canopy = scenario.orchard.round_canopy
     for tree, seg_len, n in zip(trees, lengths, per_tree, strict=True):
-        a, b, _ = tree.arrays()
-        prob = seg_len / seg_len.sum()
-        for k in range(int(n)):
-            for _ in range(ATTEMPTS_PER_LEAF):
-                if canopy is not None and k % 3 != 0:  # two thirds on the shell, facing the platform more often
-                    d = rng.normal(size=3)
-                    d /= np.linalg.norm(d)
-                    if d[0] > 0 and rng.uniform() < 0.6:
-                        d[0] = -d[0]
-                    r = canopy.crown_radius_m * rng.uniform(0.86, 1.0)
-                    centre = np.array([canopy.tree_x_m, 0.0, canopy.crown_centre_z_m]) + r * d
-                else:
-                    i = rng.choice(len(prob), p=prob)
-                    offset = rng.normal(size=3)
-                    offset *= rng.uniform(0.03, 0.11) / np.linalg.norm(offset)
-                    centre = a[i] + rng.uniform(0.15, 1.0) * (b[i] - a[i]) + offset
-                semi, quat = draw_leaf(cfg, rng)
-                if centre[2] < 0.3 or not _leaf_ok(centre, semi, quat, centres, radii, camera, cfg):
-                    continue
-                tree.add_leaf(centre, semi, quat)
+        need = int(n)
+        for _ in range(ATTEMPTS_PER_LEAF):
+            if need == 0:
                 break
+            leaf_c = _leaf_candidates(tree, seg_len, canopy, need, rng)
+            # One in four grows next to a fruit (fruit hang among leaves), so some are partly covered.
+            near = (rng.uniform(size=need) < 0.25) if len(centres) else np.zeros(need, dtype=bool)
+            k = rng.integers(0, max(1, len(centres)), size=need)
+            offset = rng.normal(size=(need, 3))
+            offset /= np.linalg.norm(offset, axis=1, keepdims=True)
+            if len(centres):
+                around = centres[k] + offset * (radii[k] + rng.uniform(0.03, 0.09, size=need))[:, None]
+                leaf_c[near] = around[near]
+            semi = 0.5 * np.asarray(cfg.size_m) * rng.uniform(0.7, 1.3, size=(need, 3))
+            quat = rng.normal(size=(need, 4))
+            quat /= np.linalg.norm(quat, axis=1, keepdims=True)
+            ok = (leaf_c[:, 2] >= 0.3) & _leaves_ok(leaf_c, semi, quat, centres, radii, camera, cfg)
+            for i in np.flatnonzero(ok):
+                tree.add_leaf(leaf_c[i], semi[i], tuple(float(q) for q in quat[i]))
+            need -= int(ok.sum())
 
 
-def _leaf_ok(centre: np.ndarray, semi: np.ndarray, quat: tuple[float, float, float, float],
-             fruit_centres: np.ndarray, radii: np.ndarray, camera: np.ndarray, cfg: Any) -> bool:
-    """A leaf may not swallow a fruit, nor (if asked) cross the sight line from a fruit's camera to its
-    centre; it may still cover part of the fruit."""
-    if len(fruit_centres) == 0:
-        return True
-    d = np.linalg.norm(fruit_centres - centre, axis=1)
-    keep_out = radii + (semi.max() + 0.01 if cfg.collide else semi.min())
-    if np.any(d < keep_out):
-        return False
-    if cfg.keep_fruit_centres_visible and np.any(segments_cross_ellipsoid(camera, fruit_centres, centre, semi, quat)):
-        return False
-    return True
+def _leaf_candidates(tree: TreeGeometry, seg_len: np.ndarray, canopy: Any, n: int,
+                     rng: np.random.Generator) -> np.ndarray:
+    """``n`` candidate leaf centres: near the wood, or (round canopy, two in three) on the crown's shell."""
+    a, b, _ = tree.arrays()
+    i = rng.choice(len(seg_len), size=n, p=seg_len / seg_len.sum())
+    offset = rng.normal(size=(n, 3))
+    offset *= (rng.uniform(0.03, 0.11, size=n) / np.linalg.norm(offset, axis=1))[:, None]
+    along = rng.uniform(0.15, 1.0, size=n)[:, None]
+    out = a[i] + along * (b[i] - a[i]) + offset
+    if canopy is not None:
+        d = rng.normal(size=(n, 3))
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        flip = (d[:, 0] > 0) & (rng.uniform(size=n) < 0.6)  # more of the shell faces the platform
+        d[flip, 0] = -d[flip, 0]
+        r = canopy.crown_radius_m * rng.uniform(0.86, 1.0, size=n)
+        shell = np.array([canopy.tree_x_m, 0.0, canopy.crown_centre_z_m]) + r[:, None] * d
+        on_shell = rng.uniform(size=n) < 2.0 / 3.0
+        out[on_shell] = shell[on_shell]
+    return out
+
+
+def _leaves_ok(leaf_c: np.ndarray, semi: np.ndarray, quat: np.ndarray, fruit_c: np.ndarray, radii: np.ndarray,
+               camera: np.ndarray, cfg: Any) -> np.ndarray:
+    """Per candidate leaf: True when it neither swallows a fruit nor (if asked) crosses the sight line
+    from a fruit's camera to its centre. It may still cover part of a fruit."""
+    if len(fruit_c) == 0:
+        return np.ones(len(leaf_c), dtype=bool)
+    d = np.linalg.norm(leaf_c[:, None, :] - fruit_c[None, :, :], axis=2)
+    keep_out = radii[None, :] + ((semi.max(axis=1) + 0.01) if cfg.collide else semi.min(axis=1))[:, None]
+    ok = ~np.any(d < keep_out, axis=1)
+    if cfg.keep_fruit_centres_visible:
+        ok &= ~np.any(segments_cross_ellipsoids(camera, fruit_c, leaf_c, semi, quat), axis=1)
+    return ok

@@ -1,0 +1,59 @@
+"""Pure geometry of the orchard builder, cross-checked by brute force (no simulator)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+
+from workcell.orchard import (
+    rotation_matrices,
+    segment_point_distance,
+    segment_segment_distance,
+    segments_cross_ellipsoids,
+)
+
+
+def test_rotation_matrices_match_pybullet():
+    rng = np.random.default_rng(0)
+    q = rng.normal(size=(20, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    for quat, rot in zip(q, rotation_matrices(q), strict=True):
+        np.testing.assert_allclose(rot, np.reshape(p.getMatrixFromQuaternion(quat.tolist()), (3, 3)), atol=1e-12)
+
+
+def test_segment_ellipsoid_crossing_matches_dense_sampling():
+    rng = np.random.default_rng(1)
+    n, m = 30, 40
+    centres = rng.uniform(-0.2, 0.2, size=(n, 3))
+    semi = rng.uniform(0.02, 0.12, size=(n, 3))
+    q = rng.normal(size=(n, 4))
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    a = rng.uniform(-0.5, 0.5, size=(m, 3))
+    b = rng.uniform(-0.5, 0.5, size=(m, 3))
+    fast = segments_cross_ellipsoids(a, b, centres, semi, q)
+    rot = rotation_matrices(q)
+    t = np.linspace(0.0, 1.0, 4001)
+    for i in range(n):
+        pts = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]  # (m, T, 3)
+        local = (pts - centres[i]) @ rot[i] / semi[i]
+        inside = np.any(np.einsum("mtk,mtk->mt", local, local) < 1.0, axis=1)
+        # Dense sampling can only miss grazing crossings; it must never find one the exact test misses.
+        assert np.all(fast[i] | ~inside)
+        assert np.sum(fast[i] & ~inside) <= 1
+    assert 0 < fast.sum() < fast.size  # the case mixes hits and misses
+
+
+def test_segment_distances_match_sampling():
+    rng = np.random.default_rng(2)
+    t = np.linspace(0.0, 1.0, 801)
+    for _ in range(20):
+        p0, p1, q0, q1 = rng.uniform(-1, 1, size=(4, 3))
+        sampled = np.min(np.linalg.norm((p0 + t[:, None] * (p1 - p0))[:, None] - (q0 + t[:, None] * (q1 - q0))[None],
+                                        axis=2))
+        exact = segment_segment_distance(p0, p1, q0, q1)
+        assert exact <= sampled + 1e-12 and sampled - exact < 5e-3
+        point = rng.uniform(-1, 1, size=3)
+        d, closest = segment_point_distance(p0[None], p1[None], point)
+        along = np.min(np.linalg.norm(p0 + t[:, None] * (p1 - p0) - point, axis=1))
+        assert d[0] <= along + 1e-12 and along - d[0] < 5e-3
+        assert np.linalg.norm(closest[0] - point) == np.float64(d[0])
