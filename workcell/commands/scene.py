@@ -33,7 +33,7 @@ def overview_eye_target(scenario) -> tuple[np.ndarray, np.ndarray]:
     yaw = scenario.platform.yaw_rad
     back = np.array([-np.cos(yaw), -np.sin(yaw), 0.0])
     side = np.array([np.sin(yaw), -np.cos(yaw), 0.0])
-    eye = base + 2.2 * back + 2.6 * side + np.array([0.0, 0.0, 2.4])
+    eye = base + 1.0 * back - 3.2 * side + np.array([0.0, 0.0, 2.3])
     return eye, target
 
 
