@@ -79,3 +79,38 @@ def without_wall_clock(document):
     if isinstance(document, list):
         return [without_wall_clock(v) for v in document]
     return document
+
+
+def small_scenario(name: str, directory, fruit: int = 2):
+    """A shipped scenario shrunk for tests: ``fruit`` fruit in a smaller section seen by one camera.
+
+    Real episodes of the full scenarios take minutes each on a loaded 2-core machine; the bench and
+    gym tests exercise the database, the runner and the env on real episodes, not the harvest
+    figures, so they use fewer fruit, fewer leaves and one attempt per fruit. Every edit is checked
+    to have applied once, so a change in the shipped file fails here loudly, not silently.
+    """
+    import re
+    import tomllib
+    from pathlib import Path
+
+    from scenarios import shipped_path
+
+    text = shipped_path(name).read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    heights = data["camera"]["platform"]["stack_heights_m"]
+    height_m = heights[len(heights) // 2]
+    lo, hi = data["episode"]["working_section"]["min_m"], data["episode"]["working_section"]["max_m"]
+    edits = {
+        r"^fruit_count = .*$": f"fruit_count = {fruit}",
+        r"^clusters = .*$": "clusters = 120",
+        r"^stack_heights_m = .*$": f"stack_heights_m = [{height_m}]",
+        r"^max_attempts = .*$": "max_attempts = 1",
+        r"^min_m = .*$": f"min_m = [{lo[0]}, -0.40, {max(lo[2], height_m - 0.35):.3f}]",
+        r"^max_m = .*$": f"max_m = [{hi[0]}, 0.40, {min(hi[2], height_m + 0.35):.3f}]",
+    }
+    for pattern, replacement in edits.items():
+        text, count = re.subn(pattern, replacement, text, flags=re.MULTILINE)
+        assert count == 1, f"{name}.toml: expected one line matching {pattern!r}, found {count}"
+    path = Path(directory) / f"small_{name}.toml"
+    path.write_text(text, encoding="utf-8")
+    return path

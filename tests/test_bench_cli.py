@@ -16,16 +16,13 @@ import time
 
 import pytest
 from conftest import REPO, run_cli
+from conftest_bench import small_scenario
 
-EPISODES = 4
-
-needs_episode = pytest.mark.skipif(
-    __import__("importlib").util.find_spec("workcell.episode") is None, reason="workcell.episode not there yet"
-)
+EPISODES = 3
 
 
-def _bench_cmd(db, json_path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "workcell.cli", "bench", "apple", "--episodes", str(EPISODES),
+def _bench_cmd(scenario, db, json_path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "workcell.cli", "bench", str(scenario), "--episodes", str(EPISODES),
             "--workers", "2", "--db", str(db), "--json", str(json_path), *extra]
 
 
@@ -40,11 +37,11 @@ def _rows(db) -> list[tuple[int, int]]:
 
 
 @pytest.mark.slow
-@needs_episode
 def test_sigkill_midway_then_restart_finishes_every_seed_exactly_once(tmp_path):
+    scenario = small_scenario("apple", tmp_path)
     db, out = tmp_path / "apple.sqlite", tmp_path / "bench.json"
     env = dict(os.environ, CI="1")
-    proc = subprocess.Popen(_bench_cmd(db, out), cwd=REPO, env=env, start_new_session=True,
+    proc = subprocess.Popen(_bench_cmd(scenario, db, out), cwd=REPO, env=env, start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     deadline = time.monotonic() + 600
     try:
@@ -60,7 +57,7 @@ def test_sigkill_midway_then_restart_finishes_every_seed_exactly_once(tmp_path):
     assert 1 <= len(before) < EPISODES, "the kill must come midway"
     assert not out.exists(), "a killed bench must not leave a JSON behind"
 
-    done = subprocess.run(_bench_cmd(db, out), cwd=REPO, env=env, capture_output=True, text=True,
+    done = subprocess.run(_bench_cmd(scenario, db, out), cwd=REPO, env=env, capture_output=True, text=True,
                           timeout=900, check=False)
     assert done.returncode == 0, done.stderr
     after = _rows(db)

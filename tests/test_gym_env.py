@@ -9,6 +9,7 @@ import gymnasium
 import numpy as np
 import pytest
 from conftest import REPO
+from conftest_bench import small_scenario
 from gymnasium.utils.env_checker import check_env
 
 from scenarios import shipped_names
@@ -16,11 +17,11 @@ from workcell.gym_env import ENV_ID, FruitPickEnv, register
 
 ROLLOUT_STEPS = 3
 
-# The step-wise episode (workcell.episode.Episode) is built by another area; until it lands, the tests
-# that need it are skipped rather than failed.
-needs_episode = pytest.mark.skipif(
-    __import__("importlib").util.find_spec("workcell.episode") is None, reason="workcell.episode not there yet"
-)
+
+@pytest.fixture(scope="module", params=shipped_names())
+def scenario(request, tmp_path_factory) -> str:
+    """Each shipped scenario, shrunk to two fruit (conftest_bench.small_scenario) to keep resets cheap."""
+    return str(small_scenario(request.param, tmp_path_factory.mktemp(request.param)))
 
 
 def _make(scenario: str, **kwargs) -> gymnasium.Env:
@@ -46,8 +47,6 @@ def _rollout(scenario: str, seed: int) -> list[tuple]:
 
 
 @pytest.mark.slow
-@needs_episode
-@pytest.mark.parametrize("scenario", shipped_names())
 def test_check_env_passes(scenario):
     env = _make(scenario)
     try:
@@ -57,8 +56,6 @@ def test_check_env_passes(scenario):
 
 
 @pytest.mark.slow
-@needs_episode
-@pytest.mark.parametrize("scenario", shipped_names())
 def test_two_same_seed_rollouts_are_identical(scenario):
     first, second = _rollout(scenario, seed=5), _rollout(scenario, seed=5)
     assert len(first) == len(second)
@@ -69,9 +66,8 @@ def test_two_same_seed_rollouts_are_identical(scenario):
 
 
 @pytest.mark.slow
-@needs_episode
-def test_observation_is_measured_and_render_is_the_wrist_image():
-    env = _make("apple")
+def test_observation_is_measured_and_render_is_the_wrist_image(scenario):
+    env = _make(scenario)
     try:
         obs, _ = env.reset(seed=1)
         assert env.observation_space.contains(obs)
@@ -95,10 +91,14 @@ def test_bad_constructor_arguments_raise():
         FruitPickEnv("apple", max_steps=0)
 
 
-def test_register_is_idempotent_and_names_the_env():
+def test_register_is_idempotent_and_makes_the_shipped_scenarios():
     register()
     register()
     assert gymnasium.spec(ENV_ID).entry_point == "workcell.gym_env:FruitPickEnv"
+    env = gymnasium.make(ENV_ID, scenario="apple")  # the issue's call; no reset, so no simulator yet
+    assert env.action_space == gymnasium.spaces.Discrete(6)
+    assert env.observation_space["image"].shape == (96, 96, 3)
+    env.close()
 
 
 def test_module_imports_and_registers_nothing_without_gymnasium():

@@ -8,8 +8,10 @@ current target fruit:
   the measured attributes as float32}`` (see :data:`ATTRIBUTE_NAMES`); measured by perception from
   rendered images, never the simulator's truth;
 - action: ``Discrete(6)``, action ``a`` is hand configuration ``a + 1`` (DESIGN.md's table);
-- reward: from the attempt's outcome (:data:`REWARD`); after a failed attempt the same fruit may be
-  offered again (the paper's retry loop, up to the scenario's attempt limit), re-perceived.
+- reward: from the attempt's outcome (:data:`REWARD`). One attempt per fruit: the next step is the
+  next fruit, so every reward belongs to one choice on one observation (``workcell run`` keeps the
+  paper's retry loop with the chooser's ranking). Fruit the arm cannot reach are recorded by the
+  episode and never offered.
 - ``terminated`` when no target is left; ``truncated`` after ``max_steps`` attempts.
 
 Gymnasium is an optional extra. This module imports without it (``register`` then does nothing),
