@@ -103,7 +103,8 @@ def test_obstacles_exclude_fruit_and_robot_and_follow_the_leaf_setting(client, s
     obstacles = set(scene.obstacle_body_ids())
     assert scene.ground_id in obstacles
     assert {t.wood_body_id for t in scene.trees} <= obstacles
-    assert {b.body_id for b in scene.bins} <= obstacles
+    # Ground bins are obstacles; bins of a rack on the robot are robot links (the planner's self-collision).
+    assert {b.body_id for b in scene.bins if b.body_id != scene.robot.body_id} <= obstacles
     assert not obstacles & set(scene.fruit_body_ids())
     assert scene.robot.body_id not in obstacles
     leaves = {b for t in scene.trees for b in t.leaf_body_ids}
@@ -111,7 +112,7 @@ def test_obstacles_exclude_fruit_and_robot_and_follow_the_leaf_setting(client, s
 
 
 def test_a_dropped_fruit_lands_in_the_bin_it_is_dropped_over(client, scenario):
-    scene = _build(client, scenario, 4)
+    scene = _build(client, scenario, 4, with_robot=True)  # bins may ride the robot's lift
     target = scene.bins[-1]
     fruit = scene.fruits[0]
     scene.clip(fruit.id)
@@ -126,11 +127,11 @@ def test_a_dropped_fruit_lands_in_the_bin_it_is_dropped_over(client, scenario):
 
 
 def test_bins_one_per_grade_beside_the_platform(client, scenario):
-    scene = _build(client, scenario, 0)
+    scene = _build(client, scenario, 0, with_robot=True)
     assert [b.grade for b in scene.bins] == [g.label for g in scenario.grading.grades]
     base = np.array(scenario.platform.position_m)
     for b in scene.bins:
-        assert 0.3 < np.linalg.norm((b.position_m - base)[:2]) < 0.9  # within the arm's reach
+        assert 0.15 < np.linalg.norm((np.asarray(b.position_m) - base)[:2]) < 0.9  # beside, within reach
     for f in scene.fruits:
         assert scene.grade_of(f.true_diameter_m) in {b.grade for b in scene.bins}
 
