@@ -77,6 +77,18 @@ LIFT_VELOCITY_M_S = 0.5
 CARRIAGE_MASS_KG = 12.0
 ARM_MOUNT_XYZ_M = (0.08, 0.0, 0.0)  # arm base on the carriage top
 
+# The grading rack: four open bins riding the lift carriage, two each side of the arm, so a picked fruit
+# is dropped at the height it was picked (the carriage-mounted catch bins of platform harvesters) instead
+# of the lift travelling back down for every fruit. Slot k is link ``bin_k``; its frame is the centre
+# of the bin's floor, z up. Positions in the carriage frame (x forward, y left; the carriage frame is
+# 0.13 m ahead of the mast, its origin on the carriage top where the arm base sits): the bins hang
+# behind and beside the arm base, clear of the platform deck and of the camera mast at y = -0.55 m.
+BIN_RACK_SLOTS_XY_M = ((-0.41, 0.52), (-0.19, 0.52), (-0.41, -0.52), (-0.19, -0.52))
+BIN_RACK_FLOOR_Z_M = -0.25  # hanging beside the deck (which is 0.8 m wide), below the shoulder: an easy drop
+BIN_INNER_SIZE_M = (0.19, 0.19, 0.13)  # inside length, width, wall height
+BIN_WALL_M = 0.008
+BIN_MASS_KG = 0.9
+
 # --- hand --------------------------------------------------------------------------------------------
 
 PALM_RADIUS_M = 0.068
@@ -214,6 +226,7 @@ def _materials():
         "joint_black": (0.12, 0.12, 0.13, 1.0),
         "palm_grey": (0.30, 0.30, 0.32, 1.0),
         "pad_orange": (0.90, 0.45, 0.10, 1.0),
+        "bin_blue": (0.15, 0.30, 0.65, 1.0),
     }
     return {name: Material(name=name, color=Color(rgba=np.array(rgba))) for name, rgba in colours.items()}
 
@@ -281,6 +294,25 @@ def _build_platform_and_lift(b: _Builder) -> None:
     b.joint("lift_joint", "prismatic", "lift_mast", "lift_carriage", transform(LIFT_ORIGIN_M),
             axis=(0.0, 0.0, 1.0), lower=0.0, upper=LIFT_TRAVEL_M, effort=LIFT_EFFORT_N,
             velocity=LIFT_VELOCITY_M_S, damping=50.0)
+
+
+def bin_shapes() -> list[Shape]:
+    """An open-top bin in its floor frame: a floor and four walls."""
+    ix, iy, h = BIN_INNER_SIZE_M
+    t = BIN_WALL_M
+    return [
+        Shape("box", (ix + 2 * t, iy + 2 * t, t), (0.0, 0.0, -t / 2)),
+        Shape("box", (t, iy + 2 * t, h), (ix / 2 + t / 2, 0.0, h / 2)),
+        Shape("box", (t, iy + 2 * t, h), (-ix / 2 - t / 2, 0.0, h / 2)),
+        Shape("box", (ix, t, h), (0.0, iy / 2 + t / 2, h / 2)),
+        Shape("box", (ix, t, h), (0.0, -iy / 2 - t / 2, h / 2)),
+    ]
+
+
+def _build_bin_rack(b: _Builder) -> None:
+    for k, (x, y) in enumerate(BIN_RACK_SLOTS_XY_M, start=1):
+        b.link(f"bin_{k}", bin_shapes(), BIN_MASS_KG, "bin_blue")
+        b.joint(f"bin_{k}_joint", "fixed", "lift_carriage", f"bin_{k}", transform((x, y, BIN_RACK_FLOOR_Z_M)))
 
 
 def _build_arm(b: _Builder) -> None:
@@ -366,6 +398,7 @@ def build_robot():
 
     b = _Builder()
     _build_platform_and_lift(b)
+    _build_bin_rack(b)
     _build_arm(b)
     _build_hand(b)
     return Robot(name=ROBOT_NAME, links=b.links, joints=b.joints, materials=list(b.materials.values()))

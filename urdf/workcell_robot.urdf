@@ -67,6 +67,334 @@
       <origin xyz="0.05 0 -0.04" rpy="0 0 0"/>
     </collision>
   </link>
+  <link name="bin_1">
+    <inertial>
+      <origin xyz="0 0 0.04486131668" rpy="0 0 0"/>
+      <mass value="0.9"/>
+      <inertia ixx="0.006884539999" ixy="0" ixz="0" iyy="0.006884539999" iyz="0" izz="0.01019995116"/>
+    </inertial>
+    <visual name="bin_1_visual_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_1_visual_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_1_visual_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_1_visual_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_1_visual_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <collision name="bin_1_collision_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_1_collision_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_1_collision_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_1_collision_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_1_collision_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+    </collision>
+  </link>
+  <link name="bin_2">
+    <inertial>
+      <origin xyz="0 0 0.04486131668" rpy="0 0 0"/>
+      <mass value="0.9"/>
+      <inertia ixx="0.006884539999" ixy="0" ixz="0" iyy="0.006884539999" iyz="0" izz="0.01019995116"/>
+    </inertial>
+    <visual name="bin_2_visual_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_2_visual_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_2_visual_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_2_visual_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_2_visual_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <collision name="bin_2_collision_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_2_collision_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_2_collision_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_2_collision_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_2_collision_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+    </collision>
+  </link>
+  <link name="bin_3">
+    <inertial>
+      <origin xyz="0 0 0.04486131668" rpy="0 0 0"/>
+      <mass value="0.9"/>
+      <inertia ixx="0.006884539999" ixy="0" ixz="0" iyy="0.006884539999" iyz="0" izz="0.01019995116"/>
+    </inertial>
+    <visual name="bin_3_visual_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_3_visual_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_3_visual_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_3_visual_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_3_visual_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <collision name="bin_3_collision_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_3_collision_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_3_collision_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_3_collision_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_3_collision_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+    </collision>
+  </link>
+  <link name="bin_4">
+    <inertial>
+      <origin xyz="0 0 0.04486131668" rpy="0 0 0"/>
+      <mass value="0.9"/>
+      <inertia ixx="0.006884539999" ixy="0" ixz="0" iyy="0.006884539999" iyz="0" izz="0.01019995116"/>
+    </inertial>
+    <visual name="bin_4_visual_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_4_visual_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_4_visual_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_4_visual_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <visual name="bin_4_visual_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+      <material name="bin_blue">
+        <color rgba="0.15 0.3 0.65 1"/>
+      </material>
+    </visual>
+    <collision name="bin_4_collision_0">
+      <geometry>
+        <box size="0.206 0.206 0.008"/>
+      </geometry>
+      <origin xyz="0 0 -0.004" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_4_collision_1">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_4_collision_2">
+      <geometry>
+        <box size="0.008 0.206 0.13"/>
+      </geometry>
+      <origin xyz="-0.099 0 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_4_collision_3">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 0.099 0.065" rpy="0 0 0"/>
+    </collision>
+    <collision name="bin_4_collision_4">
+      <geometry>
+        <box size="0.19 0.008 0.13"/>
+      </geometry>
+      <origin xyz="0 -0.099 0.065" rpy="0 0 0"/>
+    </collision>
+  </link>
   <link name="arm_base_link">
     <inertial>
       <origin xyz="0 0 0.043" rpy="0 0 0"/>
@@ -604,6 +932,26 @@
     <limit effort="3000" velocity="0.5" lower="0" upper="2.6"/>
     <dynamics damping="50" friction="0"/>
   </joint>
+  <joint name="bin_1_joint" type="fixed">
+    <parent link="lift_carriage"/>
+    <child link="bin_1"/>
+    <origin xyz="-0.41 0.52 -0.25" rpy="0 0 0"/>
+  </joint>
+  <joint name="bin_2_joint" type="fixed">
+    <parent link="lift_carriage"/>
+    <child link="bin_2"/>
+    <origin xyz="-0.19 0.52 -0.25" rpy="0 0 0"/>
+  </joint>
+  <joint name="bin_3_joint" type="fixed">
+    <parent link="lift_carriage"/>
+    <child link="bin_3"/>
+    <origin xyz="-0.41 -0.52 -0.25" rpy="0 0 0"/>
+  </joint>
+  <joint name="bin_4_joint" type="fixed">
+    <parent link="lift_carriage"/>
+    <child link="bin_4"/>
+    <origin xyz="-0.19 -0.52 -0.25" rpy="0 0 0"/>
+  </joint>
   <joint name="arm_mount_joint" type="fixed">
     <parent link="lift_carriage"/>
     <child link="arm_base_link"/>
@@ -787,5 +1135,8 @@
   </material>
   <material name="pad_orange">
     <color rgba="0.9 0.45 0.1 1"/>
+  </material>
+  <material name="bin_blue">
+    <color rgba="0.15 0.3 0.65 1"/>
   </material>
 </robot>

@@ -1,4 +1,8 @@
-"""Grading bins: one open-top box per grade of the scenario's rule, on a pedestal beside the platform.
+"""Grading bins: one open-top box per grade of the scenario's rule.
+
+A grade's bin is either a slot of the robot's grading rack (``RackBin``: links ``bin_1`` .. ``bin_4`` of
+the robot, riding the lift carriage, so a fruit is dropped at the height it was picked) or a static
+box on a pedestal beside the platform (``Bin``).
 
 A bin knows its inner volume and reports which fruit lie inside it (centre within the walls, above
 the floor, below the rim plus a fruit's height), so an episode can check where a released fruit
@@ -95,3 +99,61 @@ def create_bin_body(client: int, grade: GradeConfig, colour_rgb: tuple[float, fl
     p.changeVisualShape(body, -1, rgbaColor=(*colour_rgb, 1.0), physicsClientId=client)
     p.changeDynamics(body, -1, lateralFriction=0.8, restitution=0.05, physicsClientId=client)
     return body
+
+
+class RackBin:
+    """A bin of the robot's grading rack: a link of the robot body, so it moves with the lift.
+
+    Same interface as :class:`Bin`; its position and inner box are read from the link's pose.
+    """
+
+    def __init__(self, grade: GradeConfig, robot, fruits: Sequence[Fruit]) -> None:
+        from urdf.generate import BIN_INNER_SIZE_M
+
+        self.grade = grade.label
+        self.min_diameter_m = grade.min_diameter_m
+        self.max_diameter_m = grade.max_diameter_m
+        self.rack_slot = grade.rack_slot
+        self.link_name = f"bin_{grade.rack_slot}"
+        self.robot = robot
+        self.body_id = robot.body_id
+        self.link_index = robot.link_index(self.link_name)
+        self._fruits = fruits
+        self.inner_size_m = np.asarray(BIN_INNER_SIZE_M, dtype=float)
+
+    @property
+    def position_m(self) -> np.ndarray:
+        """Centre of the floor (world), now."""
+        return self.robot.link_pose(self.link_name).position_m
+
+    @property
+    def rim_height_m(self) -> float:
+        return float(self.position_m[2] + self.inner_size_m[2])
+
+    @property
+    def inner(self) -> AABB:
+        """Inside of the bin now (the rack stays level: the carriage only translates)."""
+        x, y, z = self.position_m
+        ix, iy, h = self.inner_size_m
+        return AABB((x - ix / 2, y - iy / 2, z), (x + ix / 2, y + iy / 2, z + h + 0.05))
+
+    def drop_point_m(self, clearance_m: float = 0.15) -> np.ndarray:
+        x, y, _ = self.position_m
+        return np.array([x, y, self.rim_height_m + clearance_m])
+
+    def contents(self) -> list[str]:
+        inner = self.inner
+        return [f.id for f in self._fruits if inner.contains(f.position_m())]
+
+    def to_json(self) -> dict:
+        return {
+            "grade": self.grade,
+            "min_diameter_m": self.min_diameter_m,
+            "max_diameter_m": self.max_diameter_m,
+            "mount": "lift_carriage",
+            "rack_slot": self.rack_slot,
+            "link": self.link_name,
+            "position_m": self.position_m,
+            "inner_size_m": self.inner_size_m,
+            "body_id": self.body_id,
+        }

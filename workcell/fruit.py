@@ -171,23 +171,27 @@ def _subdivide(vertices: list[np.ndarray], faces: list[tuple[int, int, int]]) ->
     return out
 
 
-def unit_sphere_obj_path(subdivisions: int = 3) -> str:
-    """An OBJ file of the unit icosphere (with smooth normals), written once to a cache folder.
+def ellipsoid_obj_path(semi_axes_m, subdivisions: int = 3, quantum_m: float = 1e-6) -> str:
+    """An OBJ file of an axis-aligned ellipsoid with smooth normals, written once to a cache folder.
 
     Visual meshes must come from a file: pybullet's EGL renderer plugin does not draw meshes given as
-    vertex lists. Fruit and leaf ellipsoids are this sphere with ``meshScale`` = their semi-axes.
+    vertex lists, and it caches a mesh by file name and then ignores ``meshScale`` (every fruit would be
+    drawn at the first one's size). So each shape gets a file of its own, pre-scaled, named by its
+    semi-axes rounded to ``quantum_m``; draw it with ``meshScale`` 1.
     """
     import tempfile
     from pathlib import Path
 
     from workcell.output import atomic_write_bytes
 
-    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"unit_icosphere_{subdivisions}.obj"
+    semi = np.round(np.asarray(semi_axes_m, dtype=float) / quantum_m) * quantum_m
+    tag = "_".join(f"{round(v / quantum_m):d}" for v in semi)
+    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"ellipsoid_{subdivisions}_{tag}.obj"
     if not path.is_file():
-        v, f = unit_icosphere(subdivisions)
-        lines = ["# unit icosphere, fruit-workcell"]
+        v, n, f = ellipsoid_mesh(semi, subdivisions)
+        lines = ["# ellipsoid, fruit-workcell"]
         lines += [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
-        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
+        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in n]
         lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in f]
         atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
     return str(path)
@@ -275,7 +279,7 @@ def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, ya
     col_v, _, _ = ellipsoid_mesh(semi, 2)
     collision = p.createCollisionShape(p.GEOM_MESH, vertices=col_v.tolist(), physicsClientId=client)
     visual = p.createVisualShape(
-        p.GEOM_MESH, fileName=unit_sphere_obj_path(), meshScale=semi.tolist(),
+        p.GEOM_MESH, fileName=ellipsoid_obj_path(semi), meshScale=[1.0, 1.0, 1.0],
         rgbaColor=(*traits.colour_rgb, 1.0), specularColor=(0.3, 0.3, 0.3), physicsClientId=client)
     stem_len = traits.stem_length_m
     stem_visual = p.createVisualShape(

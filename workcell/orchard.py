@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from workcell.fruit import unit_sphere_obj_path
+from workcell.fruit import ellipsoid_obj_path
 from workcell.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
 
 SPUR_RADIUS_M = 0.006
@@ -248,14 +248,14 @@ def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig) -> list
     """Leaf clusters as a few static bodies: one merged mesh each (visual), boxes when they collide."""
     if not tree.leaf_centres:
         return []
-    mesh = unit_sphere_obj_path(LEAF_MESH_SUBDIVISIONS)
     bodies = []
     for start in range(0, len(tree.leaf_centres), LEAVES_PER_BODY):
         idx = range(start, min(start + LEAVES_PER_BODY, len(tree.leaf_centres)))
         origin = tree.leaf_centres[idx[0]]
         visual = p.createVisualShapeArray(
-            shapeTypes=[p.GEOM_MESH] * len(idx), fileNames=[mesh] * len(idx),
-            meshScales=[tree.leaf_semi_axes[i].tolist() for i in idx],
+            shapeTypes=[p.GEOM_MESH] * len(idx),
+            fileNames=[ellipsoid_obj_path(tree.leaf_semi_axes[i], LEAF_MESH_SUBDIVISIONS, 1e-3) for i in idx],
+            meshScales=[[1.0, 1.0, 1.0]] * len(idx),
             visualFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
             visualFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
         collision = -1

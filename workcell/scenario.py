@@ -288,15 +288,21 @@ class GradeConfig:
     """Smallest diameter in this grade (inclusive)."""
     max_diameter_m: float = _spec(MISSING, gt=0.0)
     """Largest diameter (exclusive)."""
-    bin_position_m: Vec3 = MISSING
-    """Centre of the bin's floor (world)."""
+    rack_slot: int | None = _spec(None, ge=1, le=4)
+    """Slot 1-4 of the robot's grading rack (links ``bin_1`` .. ``bin_4`` on the lift carriage): the bin
+    rides with the lift, so a fruit is dropped at the height it was picked. Give this or ``bin_position_m``."""
+    bin_position_m: Vec3 | None = None
+    """A ground bin instead: the centre of its floor (world), on a pedestal beside the platform."""
     bin_size_m: Vec3 = (0.30, 0.30, 0.25)
-    """Outer extents of the open-top bin (x, y, wall height)."""
+    """Outer extents of a ground bin (x, y, wall height)."""
 
     def _validate(self, ctx: _Context) -> None:
         if self.min_diameter_m >= self.max_diameter_m:
             ctx.fail(f"min_diameter_m {self.min_diameter_m:g} is not below max_diameter_m "
                      f"{self.max_diameter_m:g}", "min_diameter_m")
+        if (self.rack_slot is None) == (self.bin_position_m is None):
+            ctx.fail("give either rack_slot (a bin on the lift carriage) or bin_position_m (a ground bin)",
+                     "rack_slot")
         if any(s <= 0 for s in self.bin_size_m):
             ctx.fail("every bin extent must be > 0", "bin_size_m")
 
@@ -327,6 +333,11 @@ class GradingConfig:
         for i, a in enumerate(self.grades):
             for j in range(i):
                 b = self.grades[j]
+                if a.rack_slot is not None and a.rack_slot == b.rack_slot:
+                    ctx.child("grades").child(i).fail(
+                        f"rack slot {a.rack_slot} is already the bin of grade {b.label!r}", "rack_slot")
+                if a.bin_position_m is None or b.bin_position_m is None:
+                    continue
                 if _boxes_overlap_xy(a.bin_position_m, a.bin_size_m, b.bin_position_m, b.bin_size_m):
                     ctx.child("grades").child(i).fail(
                         f"bin overlaps the bin of grade {b.label!r}", "bin_position_m")
@@ -578,6 +589,8 @@ class Scenario:
                     f"platform footprint (radius {r:g} m) is inside the canopy: {dist:g} m from the trunk, "
                     f"crown radius {c.crown_radius_m:g} m", "position_m")
         for i, g in enumerate(self.grading.grades):
+            if g.bin_position_m is None:
+                continue
             if math.hypot(g.bin_position_m[0] - px, g.bin_position_m[1] - py) < 0.5 * min(g.bin_size_m[:2]):
                 ctx.child("grading").child("grades").child(i).fail(
                     "the bin stands on the platform's centre", "bin_position_m")

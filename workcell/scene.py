@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from workcell.bins import Bin, create_bin_body
+from workcell.bins import Bin, RackBin, create_bin_body
 from workcell.errors import InputError
 from workcell.fruit import DetachEvent, Fruit, FruitTraits, StemMonitor, create_fruit_body, draw_traits
 from workcell.orchard import (
@@ -76,7 +76,7 @@ class Scene:
     """Everything in the world of one scenario, with the truth kept for scoring."""
 
     def __init__(self, client: int, sim: Simulation, scenario: Scenario, robot: Any, ground_id: int,
-                 fruits: list[Fruit], trees: list[Tree], bins: list[Bin], monitor: StemMonitor,
+                 fruits: list[Fruit], trees: list[Tree], bins: list[Bin | RackBin], monitor: StemMonitor,
                  seed: int | None) -> None:
         self.client = client
         self.sim = sim
@@ -112,13 +112,13 @@ class Scene:
         ids = [self.ground_id]
         for tree in self.trees:
             ids.extend(tree.collision_body_ids())
-        ids.extend(b.body_id for b in self.bins)
+        ids.extend(b.body_id for b in self.bins if isinstance(b, Bin))  # rack bins are robot links
         return tuple(ids)
 
     def grade_of(self, diameter_m: float) -> str:
         return self.scenario.grade_of(diameter_m)
 
-    def bin_for_grade(self, grade: str) -> Bin:
+    def bin_for_grade(self, grade: str) -> Bin | RackBin:
         for b in self.bins:
             if b.grade == grade:
                 return b
@@ -192,9 +192,14 @@ def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simula
             body, stem = create_fruit_body(client, traits, centre, yaw)
             anchor = centre + (0.0, 0.0, 0.5 * traits.dims_m[2] + traits.stem_length_m)
             fruits.append(Fruit(client, f"f{k:02d}", traits, body, stem, anchor))
-        bins = [create_bin_body(client, g, scenario.grading.bin_colour_rgb) for g in scenario.grading.grades]
-        bin_objs = [Bin(g, body, fruits) for g, body in zip(scenario.grading.grades, bins, strict=True)]
         robot = _create_robot(client, scenario) if with_robot else None
+        bin_objs: list[Bin | RackBin] = []
+        for g in scenario.grading.grades:
+            if g.rack_slot is not None:
+                if robot is not None:
+                    bin_objs.append(RackBin(g, robot, fruits))
+            else:
+                bin_objs.append(Bin(g, create_bin_body(client, g, scenario.grading.bin_colour_rgb), fruits))
     monitor = StemMonitor(client, fruits, sim.time_step_s)
     sim.add_hook(monitor)
     log.debug("built %s: %d fruit, %d trees", scenario.name, len(fruits), len(trees))
