@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -51,6 +51,8 @@ class Tree:
     leaves_collide: bool
     segments: int
     leaf_clusters: int
+    geometry: TreeGeometry | None = field(default=None, repr=False, compare=False)
+    """The tree as numbers (wood capsules, leaf ellipsoids): for a planning world that copies the wood."""
 
     @property
     def body_ids(self) -> tuple[int, ...]:
@@ -186,7 +188,7 @@ def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simula
             wood = create_wood_body(client, geo, scenario.orchard.wood_colour_rgb)
             leaves = create_leaf_bodies(client, geo, scenario.orchard.leaves)
             trees.append(Tree(geo.name, tuple(float(v) for v in geo.base_m), geo.height_m, wood, tuple(leaves),
-                              scenario.orchard.leaves.collide, len(geo.seg_r), len(geo.leaf_centres)))
+                              scenario.orchard.leaves.collide, len(geo.seg_r), len(geo.leaf_centres), geo))
         fruits = []
         for k, (traits, centre, yaw) in enumerate(placed):
             body, stem = create_fruit_body(client, traits, centre, yaw)
