@@ -56,23 +56,33 @@ class GroupRate:
 def success_by_species_grade(episodes: Sequence[Mapping[str, Any]]) -> list[GroupRate]:
     """Per (species, true grade): fruits, picked, and picked into the bin of the right grade."""
     counts: dict[tuple[str, str], list[int]] = defaultdict(lambda: [0, 0, 0])
+    diameters_m: dict[tuple[str, str], list[float]] = defaultdict(list)
     for episode in episodes:
         for fruit in episode["fruits"]:
             key = (str(fruit["species"]), str(fruit.get("grade_true")))
+            diameters_m[key].append(float(fruit.get("true_diameter_m") or 0.0))
             row = counts[key]
             row[0] += 1
             if fruit["outcome"] == "picked":
                 row[1] += 1
                 if fruit.get("grade_assigned") == fruit.get("grade_true"):
                     row[2] += 1
-    return [GroupRate(s, g, *counts[(s, g)]) for s, g in sorted(counts)]
+    # grades in size order within each species (their labels need not sort: "216-163" < "100-48")
+    order = sorted(counts, key=lambda k: (k[0], statistics.fmean(diameters_m[k])))
+    return [GroupRate(s, g, *counts[(s, g)]) for s, g in order]
 
 
 def stage_seconds(episodes: Sequence[Mapping[str, Any]]) -> dict[str, list[float]]:
-    """Wall seconds per episode in each stage (episodes that do not report a stage count as 0)."""
-    return {
-        stage: [float((e.get("stage_time_s") or {}).get(stage) or 0.0) for e in episodes] for stage in STAGES
-    }
+    """Wall seconds per episode in each stage, plus ``other`` (scene building, bookkeeping): the rest
+    of the episode's wall time. Episodes that do not report a stage count it as 0."""
+    out: dict[str, list[float]] = {stage: [] for stage in (*STAGES, "other")}
+    for e in episodes:
+        times = e.get("stage_time_s") or {}
+        staged = [float(times.get(stage) or 0.0) for stage in STAGES]
+        for stage, seconds in zip(STAGES, staged, strict=True):
+            out[stage].append(seconds)
+        out["other"].append(max(0.0, float(e.get("wall_time_s") or 0.0) - sum(staged)))
+    return out
 
 
 def _figure(width_in: float = 6.4, height_in: float = 3.6):
@@ -126,8 +136,9 @@ def _plot_cycle(cycle_s: Sequence[float], path: Path) -> None:
 def _plot_stages(stages: Mapping[str, Sequence[float]], path: Path) -> None:
     figure = _figure()
     ax = figure.add_subplot()
-    means = [statistics.fmean(stages[s]) if stages[s] else 0.0 for s in STAGES]
-    ax.barh(list(STAGES), means, color=["tab:blue", "tab:orange", "tab:purple", "tab:gray"])
+    names = list(stages)
+    means = [statistics.fmean(stages[s]) if stages[s] else 0.0 for s in names]
+    ax.barh(names, means, color=["tab:blue", "tab:orange", "tab:purple", "tab:gray", "tab:olive"][: len(names)])
     for i, m in enumerate(means):
         ax.text(m, i, f" {m:.2f} s", va="center", fontsize=8)
     ax.invert_yaxis()
@@ -211,7 +222,8 @@ def render_markdown(bench: Mapping[str, Any]) -> str:
         "",
         "## Time per stage",
         "",
-        "Wall time each stage took, per episode. Execution includes the physics steps of the motions.",
+        "Wall time each stage took, per episode. Execution includes the physics steps of the motions; "
+        "`other` is the rest of the episode's wall time (building the scene, bookkeeping).",
         "",
         f"![stages]({PLOTS['stages']})",
         "",
@@ -219,7 +231,7 @@ def render_markdown(bench: Mapping[str, Any]) -> str:
         "|---|---|---|",
     ]
     total = sum(statistics.fmean(v) for v in stages.values() if v) or 1.0
-    for stage in STAGES:
+    for stage in stages:
         mean = statistics.fmean(stages[stage]) if stages[stage] else 0.0
         lines.append(f"| {stage} | {mean:.3f} s | {100 * mean / total:.0f} % |")
     lines += [
