@@ -172,3 +172,37 @@ def test_leaves_occlude_some_fruit_partly_and_never_hide_a_fruit_centre(client, 
     for (_, fruit_id), v in fractions.items():
         best[fruit_id] = max(best.get(fruit_id, 0.0), v)
     assert min(best.values()) > 0.0  # but no fruit in view is hidden from every camera
+
+
+def test_egl_and_tiny_renderers_draw_every_fruit_at_its_own_size(scenario):
+    """The EGL plugin caches meshes by file name and applies meshScale once per name: each fruit and
+    leaf must get its own name, or every fruit would be drawn at the first one's size. Same seed on
+    two clients, one per renderer: each fruit's pixel count must agree. No mesh files are left behind."""
+    import tempfile
+    from pathlib import Path
+
+    from perception.camera import CameraModel, look_at
+    from perception.capture import capture_with_truth, select_renderer, tiny_renderer
+
+    leftovers = set(Path(tempfile.gettempdir()).glob("fruit_workcell_build_*"))
+    counts = {}
+    for prefer in ("egl", "tiny"):
+        client = connect()
+        try:
+            renderer = select_renderer(client, "auto") if prefer == "egl" else tiny_renderer(client)
+            if prefer == "egl" and renderer.name != "egl":
+                pytest.skip("the EGL plugin does not load here")
+            scene = _build(client, scenario, 11)
+            cam = scenario.camera.platform
+            position, target = cam.poses()[len(cam.poses()) // 2]
+            _, seg = capture_with_truth(client, CameraModel.from_config(cam), look_at(position, target), renderer)
+            ids, n = np.unique(seg[seg >= 0] & ((1 << 24) - 1), return_counts=True)
+            pixels = dict(zip(ids.tolist(), n.tolist(), strict=True))
+            counts[prefer] = {f.id: pixels.get(f.body_id, 0) for f in scene.fruits}
+        finally:
+            p.disconnect(physicsClientId=client)
+    both = [k for k in counts["egl"] if counts["egl"][k] > 200 and counts["tiny"][k] > 200]
+    assert len(both) >= 5
+    ratio = np.array([counts["egl"][k] / counts["tiny"][k] for k in both])
+    assert np.all(np.abs(ratio - 1.0) < 0.12), dict(zip(both, ratio.round(3), strict=True))
+    assert set(Path(tempfile.gettempdir()).glob("fruit_workcell_build_*")) <= leftovers

@@ -20,11 +20,16 @@ from __future__ import annotations
 import functools
 import logging
 import math
+import os
+import shutil
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
 
+from workcell.output import atomic_write_bytes
 from workcell.scenario import SpeciesConfig
 from workcell.sim import Simulation
 
@@ -171,30 +176,56 @@ def _subdivide(vertices: list[np.ndarray], faces: list[tuple[int, int, int]]) ->
     return out
 
 
-def ellipsoid_obj_path(semi_axes_m, subdivisions: int = 3, quantum_m: float = 1e-6) -> str:
-    """An OBJ file of an axis-aligned ellipsoid with smooth normals, written once to a cache folder.
-
-    Visual meshes must come from a file: pybullet's EGL renderer plugin does not draw meshes given as
-    vertex lists, and it caches a mesh by file name and then ignores ``meshScale`` (every fruit would be
-    drawn at the first one's size). So each shape gets a file of its own, pre-scaled, named by its
-    semi-axes rounded to ``quantum_m``; draw it with ``meshScale`` 1.
-    """
-    import tempfile
-    from pathlib import Path
-
-    from workcell.output import atomic_write_bytes
-
-    semi = np.round(np.asarray(semi_axes_m, dtype=float) / quantum_m) * quantum_m
-    tag = "_".join(f"{round(v / quantum_m):d}" for v in semi)
-    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"ellipsoid_{subdivisions}_{tag}.obj"
+def unit_sphere_obj_path(subdivisions: int = 3) -> str:
+    """An OBJ file of the unit icosphere (with smooth normals), written once to a cache folder."""
+    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"unit_icosphere_{subdivisions}.obj"
     if not path.is_file():
-        v, n, f = ellipsoid_mesh(semi, subdivisions)
-        lines = ["# ellipsoid, fruit-workcell"]
+        v, f = unit_icosphere(subdivisions)
+        lines = ["# unit icosphere, fruit-workcell"]
         lines += [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
-        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in n]
+        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
         lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in f]
         atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
     return str(path)
+
+
+class MeshFiles:
+    """File names for the ellipsoid meshes of one build: a unique name per shape, removed afterwards.
+
+    Visual meshes must come from a file (pybullet's EGL renderer plugin does not draw meshes given as
+    vertex lists), and the plugin caches a mesh by its file name, applying ``meshScale`` only when it
+    first loads that name: every fruit drawn from one shared file would get the first fruit's size.
+    So each shape gets a name of its own, a symbolic link (or copy) to the one cached unit icosphere,
+    drawn with ``meshScale`` = its semi-axes. The links live in a temporary folder deleted when the
+    build ends: both renderers load a mesh when its visual shape is instantiated, so nothing
+    accumulates on disk however many scenes are built.
+    """
+
+    def __init__(self) -> None:
+        self._dir: Path | None = None
+        self._count = 0
+
+    def __enter__(self) -> MeshFiles:
+        self._dir = Path(tempfile.mkdtemp(prefix="fruit_workcell_build_"))
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
+
+    def unit_sphere(self, subdivisions: int) -> str:
+        """A fresh file name for the unit icosphere of ``subdivisions`` (use inside ``with``)."""
+        if self._dir is None:
+            raise RuntimeError("MeshFiles.unit_sphere outside its with-block")
+        source = unit_sphere_obj_path(subdivisions)
+        self._count += 1
+        name = self._dir / f"ico{subdivisions}_{self._count}.obj"
+        try:
+            os.symlink(source, name)
+        except OSError:  # file systems without symbolic links
+            shutil.copyfile(source, name)
+        return str(name)
 
 
 def ellipsoid_mesh(semi_axes_m: np.ndarray, subdivisions: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -269,7 +300,8 @@ class Fruit:
         return f"Fruit({self.id}, {self.species}, d={1000 * self.true_diameter_m:.1f} mm, {state})"
 
 
-def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, yaw_rad: float) -> tuple[int, int]:
+def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, yaw_rad: float,
+                      meshes: MeshFiles) -> tuple[int, int]:
     """Create the fruit's body hanging still below its attachment; return (body id, stem constraint id).
 
     The fruit's local z is the stem axis (vertical at build), x its major equatorial axis turned by
@@ -279,7 +311,7 @@ def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, ya
     col_v, _, _ = ellipsoid_mesh(semi, 2)
     collision = p.createCollisionShape(p.GEOM_MESH, vertices=col_v.tolist(), physicsClientId=client)
     visual = p.createVisualShape(
-        p.GEOM_MESH, fileName=ellipsoid_obj_path(semi), meshScale=[1.0, 1.0, 1.0],
+        p.GEOM_MESH, fileName=meshes.unit_sphere(3), meshScale=semi.tolist(),
         rgbaColor=(*traits.colour_rgb, 1.0), specularColor=(0.3, 0.3, 0.3), physicsClientId=client)
     stem_len = traits.stem_length_m
     stem_visual = p.createVisualShape(

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
-from workcell.fruit import ellipsoid_obj_path
+from workcell.fruit import MeshFiles
 from workcell.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
 
 SPUR_RADIUS_M = 0.006
@@ -244,7 +244,7 @@ def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, f
     return body
 
 
-def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig) -> list[int]:
+def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes: MeshFiles) -> list[int]:
     """Leaf clusters as a few static bodies: one merged mesh each (visual), boxes when they collide."""
     if not tree.leaf_centres:
         return []
@@ -254,8 +254,8 @@ def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig) -> list
         origin = tree.leaf_centres[idx[0]]
         visual = p.createVisualShapeArray(
             shapeTypes=[p.GEOM_MESH] * len(idx),
-            fileNames=[ellipsoid_obj_path(tree.leaf_semi_axes[i], LEAF_MESH_SUBDIVISIONS, 1e-3) for i in idx],
-            meshScales=[[1.0, 1.0, 1.0]] * len(idx),
+            fileNames=[meshes.unit_sphere(LEAF_MESH_SUBDIVISIONS) for _ in idx],
+            meshScales=[tree.leaf_semi_axes[i].tolist() for i in idx],
             visualFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
             visualFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
         collision = -1

@@ -18,7 +18,15 @@ import pybullet as p
 
 from workcell.bins import Bin, RackBin, create_bin_body
 from workcell.errors import InputError
-from workcell.fruit import DetachEvent, Fruit, FruitTraits, StemMonitor, create_fruit_body, draw_traits
+from workcell.fruit import (
+    DetachEvent,
+    Fruit,
+    FruitTraits,
+    MeshFiles,
+    StemMonitor,
+    create_fruit_body,
+    draw_traits,
+)
 from workcell.orchard import (
     SPUR_RADIUS_M,
     TreeGeometry,
@@ -177,8 +185,7 @@ def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simula
     if sim is None:
         sim = Simulation(client, time_step_s=scenario.physics.time_step_s,
                          solver_iterations=scenario.physics.solver_iterations)
-    render_off = _RenderingPaused(client)
-    with render_off:
+    with _RenderingPaused(client), MeshFiles() as meshes:
         ground = _create_ground(client, scenario)
         geometries = _tree_geometries(scenario, rng)
         placed = _place_fruit(scenario, geometries, rng)
@@ -186,12 +193,12 @@ def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simula
         trees = []
         for geo in geometries:
             wood = create_wood_body(client, geo, scenario.orchard.wood_colour_rgb)
-            leaves = create_leaf_bodies(client, geo, scenario.orchard.leaves)
+            leaves = create_leaf_bodies(client, geo, scenario.orchard.leaves, meshes)
             trees.append(Tree(geo.name, tuple(float(v) for v in geo.base_m), geo.height_m, wood, tuple(leaves),
                               scenario.orchard.leaves.collide, len(geo.seg_r), len(geo.leaf_centres), geo))
         fruits = []
         for k, (traits, centre, yaw) in enumerate(placed):
-            body, stem = create_fruit_body(client, traits, centre, yaw)
+            body, stem = create_fruit_body(client, traits, centre, yaw, meshes)
             anchor = centre + (0.0, 0.0, 0.5 * traits.dims_m[2] + traits.stem_length_m)
             fruits.append(Fruit(client, f"f{k:02d}", traits, body, stem, anchor))
         robot = _create_robot(client, scenario) if with_robot else None
