@@ -40,8 +40,6 @@ FILTER_TIME_S = 0.02
 tens of milliseconds, not under a single-step impulse spike of the contact solver."""
 STEM_SWING_LIMIT_RAD = 1.2
 """Largest swing of the stem from the vertical at its attachment (about x and about y)."""
-STEM_FRICTION_NM = 0.002
-"""Dry friction of the swing joints: lets a fruit disturbed by a little come fully to rest."""
 SWAY_DAMPING_RATIO = 0.15
 """Viscous damping of the swing as a fraction of critical: a pushed fruit sways a few times, then
 settles within about 3 s (stem and branch are lossy; an undamped pendulum would swing for minutes)."""
@@ -353,7 +351,9 @@ def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, ya
         p.changeDynamics(body, joint, localInertiaDiagonal=(KNUCKLE_INERTIA_KG_M2,) * 3, jointDamping=damping,
                          jointLowerLimit=-STEM_SWING_LIMIT_RAD, jointUpperLimit=STEM_SWING_LIMIT_RAD,
                          physicsClientId=client)
-        p.setJointMotorControl2(body, joint, p.VELOCITY_CONTROL, targetVelocity=0.0, force=STEM_FRICTION_NM,
+        # No joint motor (pybullet's default velocity motor is switched off): motor rows would double
+        # the solver's cost per swaying fruit; viscous joint damping settles the sway instead.
+        p.setJointMotorControl2(body, joint, p.VELOCITY_CONTROL, targetVelocity=0.0, force=0.0,
                                 physicsClientId=client)
     anchor_m = np.asarray(centre_m, dtype=float) + (0.0, 0.0, top_m)
     stem = p.createConstraint(
