@@ -35,6 +35,7 @@ BAD_FIELDS = {
     "infinite_stem": "species[0].stem_length_m.max",
     "short_vector": "grading.grades[0].bin_size_m",
     "too_many_fruit": "orchard.fruit_count",
+    "rack_slot_twice": "grading.grades[1].rack_slot",
 }
 
 
