@@ -47,6 +47,11 @@ from workcell.sim import connect
 log = logging.getLogger(__name__)
 
 GRAVITY_M_S2 = 9.81
+VISION_DIAMETER_SIGMA_M = 0.0005
+WEIGHING_SIGMA_KG = 0.03
+DENSITY_RELATIVE_SIGMA = 0.04
+TARE_SETTLE_S = 0.1
+"""The arm holds still this long before the force sensor is zeroed with the empty, preshaped hand."""
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
@@ -328,7 +333,7 @@ class Episode:
             return AttemptResult(0, False, "reach", "perception found no free approach direction", unreachable=True)
         if self.hand.configuration != TRAVEL_CONFIGURATION:
             self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
-        checker = self.mover.checker()
+        checker = self.mover.checker(allowed=self._fruit_touching_robot())
         try:
             goals = []
             for a in approaches:
@@ -365,7 +370,7 @@ class Episode:
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         checker = self.mover.checker(margin_m=0.0)
         try:
-            path, why = self.mover.straight(checker, self.robot.arm_q(), target.approach.pre_grasp, check=False)
+            path, why = self.mover.straight(checker, self.robot.arm_q(), target.approach.pre_grasp)
         finally:
             checker.close()
         if path is None:
@@ -381,13 +386,14 @@ class Episode:
         radius = m.diameter_m / 2
         chosen = target.approach
         fruit_body = self._body_near(centre)  # the body at the point the hand goes to (what the pads will feel)
-        tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
         self.hand.preshape(configuration, self.sim)
+        self._settle(TARE_SETTLE_S)
+        tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
         grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
         allowance = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
         checker = self.mover.checker(target=allowance)
         try:
-            path, why = self.mover.straight(checker, self.robot.arm_q(), grasp, check=False)
+            path, why = self.mover.straight(checker, self.robot.arm_q(), grasp)
         finally:
             checker.close()
         if path is None:
@@ -408,7 +414,7 @@ class Episode:
         back = TcpPose(grasp.position_m - chosen.approach_world * PULL_BACK_M, grasp.quaternion_xyzw)
         checker = self.mover.checker(allowed=(fruit_body,) if fruit_body is not None else ())
         try:
-            path, why = self.mover.straight(checker, self.robot.arm_q(), back, check=False)
+            path, why = self.mover.straight(checker, self.robot.arm_q(), back)
         finally:
             checker.close()
         if path is None:
@@ -482,8 +488,11 @@ class Episode:
             return m.diameter_m
         shape = m.dims_m[0] * m.dims_m[1] * m.dims_m[2] / max(m.diameter_m, 1e-6) ** 3
         d_mass = (6.0 * mass_kg / (math.pi * prior.density_kg_m3 * max(shape, 0.5))) ** (1.0 / 3.0)
-        var_vision = (0.0015) ** 2
-        var_mass = (d_mass * 0.04 / 3.0) ** 2 + (d_mass * 0.02) ** 2  # density spread, sensor noise
+        # Uncertainties, as measured on the shipped scenes (docs/episodes.md): vision ~0.5 mm; the wrist
+        # reading ~30 g (the fixed-joint reaction carries the grip's transients), density spread ~4 %.
+        var_vision = VISION_DIAMETER_SIGMA_M ** 2
+        rel = math.hypot(WEIGHING_SIGMA_KG / mass_kg, DENSITY_RELATIVE_SIGMA) / 3.0
+        var_mass = (d_mass * rel) ** 2
         w = var_mass / (var_mass + var_vision)
         return float(w * m.diameter_m + (1 - w) * d_mass)
 
@@ -494,7 +503,7 @@ class Episode:
         point = bin_.drop_point_m(0.12)
         shoulder = self.robot.link_pose("shoulder_link").position_m
         pose = drop_pose(point, point - shoulder)
-        allowed = (fruit_body,) if fruit_body is not None else ()
+        allowed = ((fruit_body,) if fruit_body is not None else ()) + self._fruit_touching_robot()
         checker = self.mover.checker(allowed=allowed)
         try:
             q_goal = self._bin_q.get(grade)
@@ -533,8 +542,18 @@ class Episode:
         fruit = self._truth_of(centre_m)
         return None if fruit is None else fruit.body_id
 
+    def _fruit_touching_robot(self) -> tuple[int, ...]:
+        """Fruit pressing on the robot now (a neighbour brushed aside, one resting in the hand): soft
+        contacts the next motion may start from; they hang on stems and give way."""
+        fruit_ids = set(self.scene.fruit_body_ids())
+        touching = {pt[2] for pt in p.getContactPoints(bodyA=self.robot.body_id, physicsClientId=self.client)
+                    if pt[8] < 0.0 and pt[2] in fruit_ids}
+        return tuple(sorted(touching))
+
     def _obstacles(self) -> tuple[int, ...]:
-        return self.scene.obstacle_body_ids() + self.scene.fruit_body_ids()
+        """What the planner avoids: wood, ground, ground bins and the fruit still hanging (fruit already
+        in the rack's bins ride with the robot, fruit on the ground are below every motion)."""
+        return self.scene.obstacle_body_ids() + tuple(f.body_id for f in self.scene.fruits if f.attached)
 
     def _ik_seeds(self) -> list[np.ndarray]:
         return [np.asarray(q, dtype=float) for q in self.robot.spec.keyframes.values()]

@@ -90,12 +90,19 @@ def approach_poses(name: str, centre_world_m: np.ndarray, from_direction_world: 
     return ApproachPoses(name, approach, pre, grasp)
 
 
+DROP_PITCH_RAD = np.radians(60.0)
+"""How far the approach axis points down over a bin: steep enough that the opened hand's fruit rolls
+off the thumb and out, shallow enough that the wrist barely turns from the level carry."""
+
+
 def drop_pose(point_world_m: np.ndarray, outward_world: np.ndarray) -> TcpPose:
-    """The hand over a bin as it carries the fruit: approach axis level and pointing ``outward_world``,
-    thumb below. Opening the fingers lets the fruit roll off the thumb and drop; no wrist turn needed."""
+    """The hand over a bin: the approach axis pointing ``outward_world`` and pitched down by
+    ``DROP_PITCH_RAD``, thumb below. Opening the fingers lets the fruit roll off the thumb and drop."""
     outward = np.asarray(outward_world, dtype=float).copy()
     outward[2] = 0.0
-    rotation = world_from_tcp_rotation(outward / np.linalg.norm(outward))
+    outward /= np.linalg.norm(outward)
+    axis = np.cos(DROP_PITCH_RAD) * outward - np.sin(DROP_PITCH_RAD) * WORLD_UP
+    rotation = world_from_tcp_rotation(axis)
     return TcpPose(np.asarray(point_world_m, dtype=float), quaternion_from_rotation(rotation))
 
 

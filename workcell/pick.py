@@ -82,7 +82,6 @@ class Mover:
         self.rng = rng
         self.clock = clock
         self.disabled_pairs = disabled_collision_pairs(robot.spec.srdf_path)
-        self._lever_arms: np.ndarray | None = None
         self.velocity_limit = robot.arm_velocity_limit * planner_config.max_joint_velocity_scale
         self.acceleration_limit = np.full(len(robot.arm_joint_indices), planner_config.max_acceleration_rad_s2)
         self.acceleration_limit[0] = min(self.acceleration_limit[0], 1.5)  # the lift carriage: m/s^2
@@ -94,11 +93,6 @@ class Mover:
         """A collision checker for the world as it is now (the hand's current shape is copied)."""
         return CollisionChecker(self.sim.client, self.robot, self.obstacle_ids(), self.disabled_pairs,
                                 allowed, margin_m=margin_m, target=target)
-
-    def lever_arms(self, checker: CollisionChecker) -> np.ndarray:
-        if self._lever_arms is None:
-            self._lever_arms = checker.lever_arms_m()
-        return self._lever_arms
 
     def ik(self, checker: CollisionChecker, pose: TcpPose, seeds: list[np.ndarray]):
         """A verified, collision-free q for ``pose``: closed-form UR solutions first, then ``seeds``."""
@@ -143,11 +137,9 @@ class Mover:
     def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray) -> MoveResult:
         start = self.robot.arm_q()
         with self.clock.timed("planning"), checker.session():
-            arms = self.lever_arms(checker)
-            resolution = max(0.03, _joint_resolution(self.cfg.validity_resolution_m, arms))  # TEMP until fast checker
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
-                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, resolution=resolution,
-                          simplify=self.cfg.simplify, seed=int(self.rng.integers(2**31 - 1)), lever_arms_m=arms)
+                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, simplify=self.cfg.simplify,
+                          seed=int(self.rng.integers(2**31 - 1)), **checker.plan_options())
         if not result.ok:
             return MoveResult(False, f"plan:{result.failure.value}: {result.reason}")
         return self.execute(result.path_q)
@@ -179,10 +171,6 @@ class Mover:
                     return None, "cartesian: the arm would flip between waypoints"
                 waypoints.append(res.q)
         return np.stack(waypoints), ""
-
-
-def _joint_resolution(tcp_step_m: float, lever_arms_m: np.ndarray) -> float:
-    return float(tcp_step_m / max(1e-6, float(np.max(lever_arms_m))))
 
 
 def candidate_approaches(centre_m: np.ndarray, radius_m: float, free_directions) -> list[ApproachPoses]:
