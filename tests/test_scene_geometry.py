@@ -8,7 +8,6 @@ import pybullet as p
 from workcell.orchard import (
     rotation_matrices,
     segment_point_distance,
-    segment_segment_distance,
     segments_cross_ellipsoids,
 )
 
@@ -43,17 +42,13 @@ def test_segment_ellipsoid_crossing_matches_dense_sampling():
     assert 0 < fast.sum() < fast.size  # the case mixes hits and misses
 
 
-def test_segment_distances_match_sampling():
+def test_segment_point_distance_matches_sampling():
     rng = np.random.default_rng(2)
-    t = np.linspace(0.0, 1.0, 801)
+    t = np.linspace(0.0, 1.0, 4001)
+    a, b = rng.uniform(-1, 1, size=(2, 50, 3))
     for _ in range(20):
-        p0, p1, q0, q1 = rng.uniform(-1, 1, size=(4, 3))
-        sampled = np.min(np.linalg.norm((p0 + t[:, None] * (p1 - p0))[:, None] - (q0 + t[:, None] * (q1 - q0))[None],
-                                        axis=2))
-        exact = segment_segment_distance(p0, p1, q0, q1)
-        assert exact <= sampled + 1e-12 and sampled - exact < 5e-3
         point = rng.uniform(-1, 1, size=3)
-        d, closest = segment_point_distance(p0[None], p1[None], point)
-        along = np.min(np.linalg.norm(p0 + t[:, None] * (p1 - p0) - point, axis=1))
-        assert d[0] <= along + 1e-12 and along - d[0] < 5e-3
-        assert np.linalg.norm(closest[0] - point) == np.float64(d[0])
+        d, closest = segment_point_distance(a, b, point)
+        along = np.min(np.linalg.norm(a[:, None] + t[None, :, None] * (b - a)[:, None] - point, axis=2), axis=1)
+        assert np.all(d <= along + 1e-12) and np.all(along - d < 1e-3)
+        np.testing.assert_allclose(np.linalg.norm(closest - point, axis=1), d, atol=1e-12)

@@ -73,30 +73,6 @@ def segment_point_distance(a: np.ndarray, b: np.ndarray, point: np.ndarray) -> t
     return np.linalg.norm(point - closest, axis=1), closest
 
 
-def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> float:
-    """Least distance between segments p0-p1 and q0-q1 (clamped closest-point method)."""
-    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
-    a, e, f = d1 @ d1, d2 @ d2, d2 @ r
-    if a < 1e-18 and e < 1e-18:
-        return float(np.linalg.norm(r))
-    if a < 1e-18:
-        s, t = 0.0, float(np.clip(f / e, 0.0, 1.0))
-    else:
-        c = d1 @ r
-        if e < 1e-18:
-            s, t = float(np.clip(-c / a, 0.0, 1.0)), 0.0
-        else:
-            b = d1 @ d2
-            denom = a * e - b * b
-            s = float(np.clip((b * f - c * e) / denom, 0.0, 1.0)) if denom > 1e-18 else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                t, s = 0.0, float(np.clip(-c / a, 0.0, 1.0))
-            elif t > 1.0:
-                t, s = 1.0, float(np.clip((b - c) / a, 0.0, 1.0))
-    return float(np.linalg.norm((p0 + s * d1) - (q0 + t * d2)))
-
-
 def _droop_branch(tree: TreeGeometry, start: np.ndarray, direction: np.ndarray, length_m: float,
                   radius_m: float, droop_m: float) -> None:
     """A branch of two capsules, tapering, its tip lower by ``droop_m``."""
