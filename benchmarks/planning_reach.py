@@ -24,12 +24,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--time-limit", type=float, default=1.0)
     parser.add_argument("--scenarios", default="apple,citrus")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--sim-world", action="store_true",
+                        help="check in the simulated world itself (the old way) instead of a planning world")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     planners = [name.strip() for name in args.planners.split(",")]
     figures = {}
     for scenario in args.scenarios.split(","):
-        doc, _, _, total = reach_benchmark(scenario, args.queries, planners, args.time_limit, args.seed)
+        doc, _, _, total = reach_benchmark(scenario, args.queries, planners, args.time_limit, args.seed,
+                                              planning_world=not args.sim_world)
         figures[scenario] = {}
         for name, s in doc["planners"].items():
             checks = [r["validity_checks"] for r in s["runs"]]

@@ -22,7 +22,7 @@ import logging
 import math
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 import pybullet as p
@@ -37,6 +37,34 @@ ATTACHED_PARK_OFFSET_M = PARK_OFFSET_M + np.array([0.0, 0.0, 10.0])
 
 DEFAULT_MOTION_STEP_M = 0.01
 """Robot-point travel between checked states when planning (see :meth:`CollisionChecker.plan_options`)."""
+
+MAX_MOTION_STEP_M = 0.02
+"""The coarsest motion step a planning world's clearance may buy: the robot's own thinnest parts (16 mm
+fingers, 8 mm rack-bin walls) are not inflated, so self-collision needs steps below their combined 24 mm."""
+
+
+GROUP_OBSTACLE = 1 << 3
+"""Collision filter groups in a planning world (explicit, so nothing depends on pybullet's defaults):
+static obstacles meet only the twin's moving links and the carried sphere; links fixed to the base (which
+cannot move, so their contacts with obstacles say nothing about q) meet only the moving links."""
+GROUP_TWIN_MOVING = 1 << 4
+GROUP_TWIN_BASE = 1 << 5
+GROUP_ATTACHED = 1 << 6
+MASK_OBSTACLE = GROUP_TWIN_MOVING | GROUP_ATTACHED
+MASK_TWIN_MOVING = GROUP_OBSTACLE | GROUP_TWIN_MOVING | GROUP_TWIN_BASE
+MASK_TWIN_BASE = GROUP_TWIN_MOVING
+MASK_ATTACHED = GROUP_OBSTACLE
+
+
+class PlanningWorldLike(Protocol):
+    """What :class:`CollisionChecker` needs of a separate planning world (``workcell.planning_world``)."""
+
+    client: int
+    twin_id: int
+    clearance_m: float
+    sim_body_of: dict[int, int]
+
+    def refresh(self) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -88,14 +116,26 @@ class CollisionChecker:
         *,
         margin_m: float = 0.0,
         target: TargetAllowance | None = None,
+        world: PlanningWorldLike | None = None,
     ) -> None:
         rclient, self._robot_id, arm_joints, tcp_link, urdf_path = _robot_parts(robot)
         if rclient != client:
             raise ValueError("the robot lives on another pybullet client")
         if not margin_m >= 0.0:
             raise ValueError(f"margin_m must be >= 0, got {margin_m!r}")
-        self.client = client
-        self.margin_m = float(margin_m)
+        self.world = world
+        self.sim_client = client
+        """The simulated world's client (the real robot is read there, never written)."""
+        self.client = client if world is None else world.client
+        """The client the twin lives on: the simulated world's, or the planning world's."""
+        self.clearance_m = 0.0 if world is None else float(world.clearance_m)
+        """Guaranteed distance of valid states from the obstacles (the planning world's inflation)."""
+        if world is not None and margin_m > self.clearance_m + 1e-12:
+            raise ValueError(f"margin_m {margin_m} exceeds the planning world's clearance {self.clearance_m}: "
+                             "build the world with a larger clearance_m")
+        # in a planning world the margin is in the geometry (inflated obstacles), contacts are penetrations
+        self.margin_m = float(margin_m) if world is None else 0.0
+        self._sim_body_of: dict[int, int] = {} if world is None else dict(world.sim_body_of)
         self._arm_joints = list(arm_joints)
         self._dof = len(self._arm_joints)
         self.lower = np.array(robot.arm_lower, dtype=float)
@@ -109,12 +149,18 @@ class CollisionChecker:
         base_pos, base_orn = p.getBasePositionAndOrientation(self._robot_id, physicsClientId=client)
         self._base_pos = np.array(base_pos)
         self._base_orn = tuple(base_orn)
-        self.twin_id = p.loadURDF(
-            str(urdf_path), basePosition=(self._base_pos + PARK_OFFSET_M).tolist(), baseOrientation=self._base_orn,
-            useFixedBase=True,
-            flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
-            physicsClientId=client,
-        )
+        if world is None:
+            self.twin_id = p.loadURDF(
+                str(urdf_path), basePosition=(self._base_pos + PARK_OFFSET_M).tolist(),
+                baseOrientation=self._base_orn, useFixedBase=True,
+                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+                physicsClientId=client,
+            )
+        else:  # the world's twin stands on the robot's base for good: nothing else moves there
+            world.refresh()
+            self.twin_id = world.twin_id
+            p.resetBasePositionAndOrientation(self.twin_id, base_pos, base_orn, physicsClientId=self.client)
+        client = self.client  # from here on: the twin's client
         n = p.getNumJoints(self.twin_id, physicsClientId=client)
         infos = [p.getJointInfo(self.twin_id, j, physicsClientId=client) for j in range(n)]
         self._link_names = {-1: p.getBodyInfo(self.twin_id, physicsClientId=client)[0].decode()}
@@ -130,24 +176,32 @@ class CollisionChecker:
             a, b = tuple(pair)
             p.setCollisionFilterPair(self.twin_id, self.twin_id, a, b, 0, physicsClientId=client)
         # the twin never collides with the real robot, never shows in a picture, and holds still
-        for a in range(-1, n):
-            p.changeVisualShape(self.twin_id, a, rgbaColor=(0, 0, 0, 0), physicsClientId=client)
-            for b in range(-1, p.getNumJoints(self._robot_id, physicsClientId=client)):
-                p.setCollisionFilterPair(self.twin_id, self._robot_id, a, b, 0, physicsClientId=client)
+        if world is None:
+            for a in range(-1, n):
+                p.changeVisualShape(self.twin_id, a, rgbaColor=(0, 0, 0, 0), physicsClientId=client)
+                for b in range(-1, p.getNumJoints(self._robot_id, physicsClientId=self.sim_client)):
+                    p.setCollisionFilterPair(self.twin_id, self._robot_id, a, b, 0, physicsClientId=client)
         # copy every non-arm joint (the hand's preshape) from the real robot, then freeze the twin
         movable = [j for j in range(n) if infos[j][2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
         self._arm_dof_slots = [movable.index(j) for j in self._arm_joints]  # positions in IK's output
         self._hand_joints = [j for j in movable if j not in set(self._arm_joints)]
         self.sync_hand()
-        p.setJointMotorControlArray(self.twin_id, movable, p.VELOCITY_CONTROL, targetVelocities=[0.0] * len(movable),
-                                    forces=[1e6] * len(movable), physicsClientId=client)
+        if world is None:  # the simulated world steps between checks; the planning world never does
+            p.setJointMotorControlArray(self.twin_id, movable, p.VELOCITY_CONTROL,
+                                        targetVelocities=[0.0] * len(movable), forces=[1e6] * len(movable),
+                                        physicsClientId=client)
         self._hand_links = frozenset(link for link in self._link_names if self._rigid_root(link) == self._arm_joints[-1])
+        if world is not None:
+            for link in self._link_names:
+                fixed = self._rigid_root(link) == -1
+                p.setCollisionFilterGroupMask(self.twin_id, link, GROUP_TWIN_BASE if fixed else GROUP_TWIN_MOVING,
+                                              MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING, physicsClientId=client)
         self._attached_id: int | None = None
         self._lever_arms: np.ndarray | None = None
         self._last_tcp: tuple[np.ndarray, np.ndarray] | None = None
         self._attached_radius_m = 0.0
         self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
-                                                                physicsClientId=client)])
+                                                                physicsClientId=self.sim_client)])
 
     # --- set-up helpers ---------------------------------------------------------------------------------
 
@@ -189,7 +243,7 @@ class CollisionChecker:
         """
         if not self._hand_joints:
             return
-        states = p.getJointStates(self._robot_id, self._hand_joints, physicsClientId=self.client)
+        states = p.getJointStates(self._robot_id, self._hand_joints, physicsClientId=self.sim_client)
         p.resetJointStatesMultiDof(self.twin_id, self._hand_joints, [[s[0]] for s in states],
                                    physicsClientId=self.client)
 
@@ -207,13 +261,17 @@ class CollisionChecker:
         shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(radius_m), physicsClientId=self.client)
         park = (self._base_pos + ATTACHED_PARK_OFFSET_M).tolist()
         self._attached_id = p.createMultiBody(0.01, shape, basePosition=park, physicsClientId=self.client)
-        p.createConstraint(self._attached_id, -1, -1, -1, p.JOINT_FIXED, (0, 0, 0), (0, 0, 0), park,
-                           physicsClientId=self.client)
-        p.changeVisualShape(self._attached_id, -1, rgbaColor=(0, 0, 0, 0), physicsClientId=self.client)
         self._attached_radius_m = float(radius_m)
         self._attached_offset = np.asarray(tcp_offset_m, dtype=float)
-        for link in range(-1, p.getNumJoints(self._robot_id, physicsClientId=self.client)):
-            p.setCollisionFilterPair(self._attached_id, self._robot_id, -1, link, 0, physicsClientId=self.client)
+        if self.world is not None:  # meets the obstacles only
+            p.setCollisionFilterGroupMask(self._attached_id, -1, GROUP_ATTACHED, MASK_ATTACHED,
+                                          physicsClientId=self.client)
+        else:  # in the simulated world: held still between checks, invisible, not the robot's
+            p.createConstraint(self._attached_id, -1, -1, -1, p.JOINT_FIXED, (0, 0, 0), (0, 0, 0), park,
+                               physicsClientId=self.client)
+            p.changeVisualShape(self._attached_id, -1, rgbaColor=(0, 0, 0, 0), physicsClientId=self.client)
+            for link in range(-1, p.getNumJoints(self._robot_id, physicsClientId=self.sim_client)):
+                p.setCollisionFilterPair(self._attached_id, self._robot_id, -1, link, 0, physicsClientId=self.client)
         for link in self._hand_links:
             p.setCollisionFilterPair(self._attached_id, self.twin_id, -1, link, 0, physicsClientId=self.client)
 
@@ -233,6 +291,8 @@ class CollisionChecker:
     # --- the twin's pose ---------------------------------------------------------------------------------
 
     def _place(self, active: bool) -> None:
+        if self.world is not None:
+            return  # alone in its world: the twin never needs to be parked
         pos = self._base_pos if active else self._base_pos + PARK_OFFSET_M
         p.resetBasePositionAndOrientation(self.twin_id, pos.tolist(), self._base_orn, physicsClientId=self.client)
         if self._attached_id is not None and not active:
@@ -264,11 +324,14 @@ class CollisionChecker:
             return False
         if c.body_b == self.twin_id:
             return frozenset((c.link_a, c.link_b)) not in self._ignored_self
-        if c.body_b == self._robot_id or c.body_b in self.allowed_body_ids:
+        if c.body_b == self._attached_id:
+            return False  # the held fruit against the robot carrying it
+        body = self._sim_body_of.get(c.body_b, c.body_b) if self.world is not None else c.body_b
+        if (self.world is None and body == self._robot_id) or body in self.allowed_body_ids:
             return False
-        if self.obstacle_body_ids is not None and c.body_b not in self.obstacle_body_ids:
+        if self.obstacle_body_ids is not None and body not in self.obstacle_body_ids:
             return False
-        if self.target is not None and c.body_b == self.target.body_id:
+        if self.target is not None and body == self.target.body_id:
             tcp = np.array(p.getLinkState(self.twin_id, self._tcp_link, physicsClientId=self.client)[4])
             return bool(np.linalg.norm(tcp - np.asarray(self.target.position_m)) > self.target.radius_m)
         return True
@@ -283,7 +346,8 @@ class CollisionChecker:
         out = []
         for c in found:
             if self._counted(c, margin):
-                other = self._link_names[c.link_b] if c.body_b == self.twin_id else c.body_b
+                other = (self._link_names[c.link_b] if c.body_b == self.twin_id
+                         else self._sim_body_of.get(c.body_b, c.body_b))
                 out.append((self._link_names[c.link_a], other))
         return out
 
@@ -292,7 +356,11 @@ class CollisionChecker:
         return self._check(q, self.margin_m)
 
     def is_valid_exact(self, q: Sequence[float]) -> bool:
-        """As :meth:`is_valid` without the safety margin (for re-checking a finished path)."""
+        """As :meth:`is_valid` without the safety margin (for re-checking a finished path).
+
+        In a planning world the margin is the inflated geometry itself, so this is :meth:`is_valid`
+        (conservative: a state valid here is at least ``clearance_m`` from the real obstacles).
+        """
         return self._check(q, 0.0)
 
     def _check(self, q: Sequence[float], margin_m: float) -> bool:
@@ -320,7 +388,13 @@ class CollisionChecker:
         return True
 
     def _counted_attached(self, body_b: int) -> bool:
-        if body_b in (self.twin_id, self._robot_id) or body_b in self.allowed_body_ids:
+        if body_b == self.twin_id:
+            return False
+        if self.world is not None:
+            body_b = self._sim_body_of.get(body_b, body_b)
+        elif body_b == self._robot_id:
+            return False
+        if body_b in self.allowed_body_ids:
             return False
         return self.obstacle_body_ids is None or body_b in self.obstacle_body_ids
 
@@ -420,16 +494,28 @@ class CollisionChecker:
             return self._last_tcp[1].copy()
         return self.tcp_pose(q)[0]
 
-    def plan_options(self, motion_step_m: float = DEFAULT_MOTION_STEP_M, window_rad: float | None = math.pi,
+    def default_motion_step_m(self) -> float:
+        """The motion step that is safe with this checker's geometry.
+
+        Without clearance: 1 cm of robot-point travel, less than the thinnest wood (the 12 mm spurs), so
+        no link steps across a branch (it may graze one between checked states). With a planning world's
+        clearance ``c``: ``max(1 cm, 2 c)`` capped at :data:`MAX_MOTION_STEP_M`: every robot point between
+        two checked states is within ``c`` of one of them, so it stays clear of the real obstacles.
+        """
+        return float(min(MAX_MOTION_STEP_M, max(DEFAULT_MOTION_STEP_M, 2.0 * self.clearance_m)))
+
+    def plan_options(self, motion_step_m: float | None = None, window_rad: float | None = math.pi,
                      verify_tcp_step_m: float = 0.005) -> dict[str, Any]:
         """Keyword arguments for :func:`planning.plan` that fit this checker.
 
         ``plan(start, goal, checker.is_valid, checker.lower, checker.upper, **checker.plan_options())``
         plans in the lever-arm metric, checks motions so no robot point moves more than ``motion_step_m``
-        between checked states (1 cm: less than the thinnest wood, the 12 mm spurs, so no link can step
-        across a branch), and re-checks the result without margin so the TCP moves at most
+        between checked states (default :meth:`default_motion_step_m`), and re-checks the result (without
+        margin; in a planning world, against the inflated geometry) so the TCP moves at most
         ``verify_tcp_step_m`` between checked states.
         """
+        if motion_step_m is None:
+            motion_step_m = self.default_motion_step_m()
         if self._lever_arms is None:
             self._lever_arms = self.lever_arms_m()
         return {"lever_arms_m": self._lever_arms, "motion_step_m": motion_step_m, "window_rad": window_rad,
@@ -439,9 +525,9 @@ class CollisionChecker:
     # --- lifetime ----------------------------------------------------------------------------------------
 
     def close(self) -> None:
-        """Remove the twin (and an attached sphere) from the world."""
+        """Remove the twin (and an attached sphere) from the world; a planning world keeps its shared twin."""
         self.detach()
-        if self.twin_id is not None and p.isConnected(physicsClientId=self.client):
+        if self.world is None and self.twin_id is not None and p.isConnected(physicsClientId=self.client):
             p.removeBody(self.twin_id, physicsClientId=self.client)
         self.twin_id = None
 

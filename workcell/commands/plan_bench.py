@@ -23,10 +23,8 @@ log = logging.getLogger(__name__)
 
 STANDOFF_M = (0.08, 0.10)
 """Pre-grasp distance from the fruit's surface along the approach axis."""
-MARGIN_M = 0.0
-"""Checker margin. Bullet's collision pass reports penetrations only, so a positive margin has no effect."""
-MOTION_STEP_M = 0.01
-"""Largest robot-point travel between two checked states while planning (less than the 12 mm spurs)."""
+CLEARANCE_M = 0.01
+"""The planning world's obstacle inflation (``workcell.planning_world``): planned states keep 1 cm."""
 WINDOW_RAD = math.pi
 """Multi-turn wrist joints are sampled within a half turn beyond start and goal."""
 VERIFY_STEP_M = 0.005
@@ -67,12 +65,18 @@ def generate_queries(scene, checker, count: int, rng: np.random.Generator, max_a
     return queries, tried
 
 
-def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_limit_s: float, seed: int):
-    """Run the benchmark; returns (summary document, benchlog PlannerRuns list, setup text, total time)."""
+def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_limit_s: float, seed: int, *,
+                    planning_world: bool = True, clearance_m: float = CLEARANCE_M):
+    """Run the benchmark; returns (summary document, benchlog PlannerRuns list, setup text, total time).
+
+    ``planning_world``: check collisions in a separate planning world with obstacles inflated by
+    ``clearance_m`` (the default); False checks in the simulated world itself (no clearance, 1 cm step).
+    """
     import pybullet as p
 
     from planning import CollisionChecker, plan, recheck_path_tcp
     from planning.benchlog import PlannerRuns, status_index
+    from workcell.planning_world import PlanningWorld
     from workcell.robot import disabled_collision_pairs
     from workcell.scenario import load_scenario
     from workcell.scene import build
@@ -86,9 +90,11 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         scene = build(client, scenario, rng, seed=seed)
         robot = scene.robot
         obstacles = tuple(scene.obstacle_body_ids()) + tuple(scene.fruit_body_ids())
+        world = PlanningWorld.from_scene(scene, clearance_m) if planning_world else None
         checker = CollisionChecker(client, robot, obstacles, disabled_collision_pairs(robot.spec.srdf_path),
-                                   margin_m=MARGIN_M)
-        options = checker.plan_options(MOTION_STEP_M, WINDOW_RAD, VERIFY_STEP_M)
+                                   world=world)
+        options = checker.plan_options(None, WINDOW_RAD, VERIFY_STEP_M)
+        motion_step_m = options["motion_step_m"]
         with checker.session():
             query_list, tried = generate_queries(scene, checker, queries, rng)
             results = {}
@@ -96,7 +102,7 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
             for name in planners:
                 per = []
                 bench_runs = PlannerRuns(name=name.replace("*", "star"), settings={
-                    "motion_step_m": repr(MOTION_STEP_M), "window_rad": repr(WINDOW_RAD),
+                    "motion_step_m": repr(motion_step_m), "clearance_m": repr(checker.clearance_m), "window_rad": repr(WINDOW_RAD),
                     "time_limit_s": repr(time_limit_s), "simplify": "fast"})
                 for q in query_list:
                     r = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, planner=name,
@@ -121,6 +127,8 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
                 results[name] = per
                 runs.append(bench_runs)
         checker.close()
+        if world is not None:
+            world.close()
         p.resetSimulation(physicsClientId=client)
     finally:
         p.disconnect(physicsClientId=client)
@@ -156,13 +164,14 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         "queries": first["queries"], "solved": first["solved"], "time_s_median": first["time_s_median"],
         "time_s_p90": first["time_s_p90"], "path_length_median": first["path_length_median"],
         "fruit_tried": tried, "planners": per_planner,
-        "settings": {"motion_step_m": MOTION_STEP_M, "window_rad": WINDOW_RAD, "margin_m": MARGIN_M, "verify_step_m": VERIFY_STEP_M,
+        "settings": {"motion_step_m": motion_step_m, "window_rad": WINDOW_RAD, "planning_world": planning_world,
+                     "clearance_m": clearance_m if planning_world else 0.0, "verify_step_m": VERIFY_STEP_M,
                      "standoff_m": list(STANDOFF_M)},
         "total_time_s": total,
     }
     setup = (f"workcell plan-bench {scenario.name} --queries {queries} --seed {seed}: reach queries to "
              f"pre-grasp poses 8-10 cm in front of fruit; 7-dof lift + UR5e-class arm; motion step "
-             f"{MOTION_STEP_M} m of robot-point travel in the lever-arm metric, paths re-checked at {VERIFY_STEP_M} m TCP steps")
+             f"{motion_step_m} m of robot-point travel in the lever-arm metric, paths re-checked at {VERIFY_STEP_M} m TCP steps")
     return doc, runs, setup, total
 
 

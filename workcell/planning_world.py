@@ -1,0 +1,194 @@
+"""The planning world: a second DIRECT pybullet client holding only what collision checking needs.
+
+Why. A collision check in the simulated world pays for Bullet's pass over *everything* in it (fruit
+hanging on stems against the trees, ~0.15 ms a check), and contacts there are penetrations only, so a
+"margin" has no effect. This world holds static copies of the obstacles and nothing else moves in it
+but the planning twin of the robot, so a check only costs the twin's own pairs, and the obstacles can
+be *inflated* by ``clearance_m``: a state that is valid here keeps every robot point at least
+``clearance_m`` from the real wood, fruit, ground and bins, which makes a coarser motion step safe
+(no robot point moves more than ``2 * clearance_m`` between checked states, see
+:meth:`planning.pybullet_checker.CollisionChecker.plan_options`).
+
+What is copied (world frame, from the scene's numbers, never from the bodies' shape data, which
+``getCollisionShapeData`` truncates at 16 children of a compound):
+
+- the wood: one static capsule per trunk/branch/spur segment (``tree.geometry.arrays()``), radius
+  + clearance;
+- leaf clusters, when the scenario makes them collide: the same boxes as the scene (0.8 of the
+  ellipsoid's semi-axes) + clearance;
+- the ground plane, raised by the clearance; ground bins as boxes (their outer AABB) + clearance;
+- every fruit still on its stem as a sphere (bounding radius + clearance) at its *current* position
+  (:meth:`PlanningWorld.refresh`: fruit sway and get picked). Fruit off their stems (held, in a bin,
+  dropped) are parked far below the ground; the held one is the checker's attached sphere.
+
+Rack bins are robot links and come with the twin. The simulated world is never touched.
+
+One world per episode; checkers on it are used one at a time (they share the twin). Build it with
+:meth:`PlanningWorld.from_scene`, pass it as ``CollisionChecker(..., world=world)``, close it at the end.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+import pybullet as p
+
+from planning.pybullet_checker import GROUP_OBSTACLE, MASK_OBSTACLE
+from workcell.orchard import LEAVES_PER_BODY
+
+log = logging.getLogger(__name__)
+
+DEFAULT_CLEARANCE_M = 0.01
+"""Obstacle inflation: planned states keep robot points this far from obstacles (the 1 cm margin)."""
+
+PARKED_FRUIT_M = (0.0, 0.0, -50.0)
+"""Where a fruit sphere waits while its fruit is off the stem: far below the (raised) ground."""
+
+LEAF_BOX_FRACTION = 0.8
+"""Colliding leaf clusters are boxes of this fraction of their semi-axes (as ``orchard.create_leaf_bodies``)."""
+
+
+
+def _quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (xyzw) turning +z onto ``direction`` (capsules are along their local z)."""
+    d = direction / np.linalg.norm(direction)
+    axis = np.array([-d[1], d[0], 0.0])  # z x d
+    s = float(np.linalg.norm(axis))
+    if s < 1e-9:
+        return (0.0, 0.0, 0.0, 1.0) if d[2] > 0 else (1.0, 0.0, 0.0, 0.0)
+    angle = float(np.arctan2(s, d[2]))
+    axis /= s
+    h = float(np.sin(0.5 * angle))
+    return (float(axis[0] * h), float(axis[1] * h), float(axis[2] * h), float(np.cos(0.5 * angle)))
+
+
+class PlanningWorld:
+    """Static, inflated copies of a scene's obstacles and a planning twin, on their own DIRECT client.
+
+    ``sim_body_of`` maps every body of this world (its ids) to the simulated body it copies, so a
+    checker can keep speaking in the simulated world's body ids (obstacles, allowed, target).
+    """
+
+    def __init__(self, client: int, robot: Any, twin_id: int, clearance_m: float, sim_body_of: Mapping[int, int],
+                 fruit_spheres: Mapping[int, tuple[int, Any]]) -> None:
+        self.client = client
+        self.robot = robot
+        self.twin_id = twin_id
+        self.clearance_m = float(clearance_m)
+        self.sim_body_of = dict(sim_body_of)
+        self._fruit_spheres = dict(fruit_spheres)  # world sphere id -> (sim body id, Fruit)
+        self.refreshes = 0
+
+    # --- building -------------------------------------------------------------------------------------
+
+    @classmethod
+    def from_scene(cls, scene: Any, clearance_m: float = DEFAULT_CLEARANCE_M) -> PlanningWorld:
+        """Copy ``scene``'s obstacles (inflated by ``clearance_m``) and its robot into a new DIRECT client."""
+        from workcell.bins import Bin
+
+        if not (np.isfinite(clearance_m) and clearance_m >= 0.0):
+            raise ValueError(f"clearance_m must be a finite number >= 0, got {clearance_m!r}")
+        client = p.connect(p.DIRECT)
+        try:
+            sim_body_of: dict[int, int] = {}
+            robot = scene.robot
+            pos, orn = p.getBasePositionAndOrientation(robot.body_id, physicsClientId=scene.client)
+            twin = p.loadURDF(str(robot.spec.urdf_path), basePosition=pos, baseOrientation=orn, useFixedBase=True,
+                              flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
+                              physicsClientId=client)
+
+            plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
+            sim_body_of[cls._static(client, plane, (0.0, 0.0, clearance_m))] = scene.ground_id
+            for tree in scene.trees:
+                if tree.geometry is None:
+                    raise ValueError(f"tree {tree.name} has no geometry to copy")
+                for body in cls._wood(client, tree.geometry, clearance_m):
+                    sim_body_of[body] = tree.wood_body_id
+                if tree.leaves_collide:
+                    for body, index in cls._leaves(client, tree.geometry, clearance_m):
+                        sim_body_of[body] = tree.leaf_body_ids[index // LEAVES_PER_BODY]
+            for b in scene.bins:
+                if isinstance(b, Bin):  # rack bins are links of the robot (and of the twin)
+                    lo, hi = np.asarray(b.aabb.min_m), np.asarray(b.aabb.max_m)
+                    box = p.createCollisionShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2 + clearance_m).tolist(),
+                                                 physicsClientId=client)
+                    sim_body_of[cls._static(client, box, tuple((hi + lo) / 2))] = b.body_id
+            spheres = {}
+            for fruit in scene.fruits:
+                shape = p.createCollisionShape(p.GEOM_SPHERE, radius=fruit.traits.bounding_radius_m + clearance_m,
+                                               physicsClientId=client)
+                body = cls._static(client, shape, PARKED_FRUIT_M)
+                sim_body_of[body] = fruit.body_id
+                spheres[body] = (fruit.body_id, fruit)
+        except Exception:
+            p.disconnect(physicsClientId=client)
+            raise
+        world = cls(client, robot, twin, clearance_m, sim_body_of, spheres)
+        world.refresh()
+        log.debug("planning world: %d obstacle bodies, clearance %.3f m", len(sim_body_of), clearance_m)
+        return world
+
+    @staticmethod
+    def _static(client: int, shape: int, position_m, orientation_xyzw=(0.0, 0.0, 0.0, 1.0)) -> int:
+        body = p.createMultiBody(0.0, shape, -1, basePosition=[float(v) for v in position_m],
+                                 baseOrientation=orientation_xyzw, physicsClientId=client)
+        p.setCollisionFilterGroupMask(body, -1, GROUP_OBSTACLE, MASK_OBSTACLE, physicsClientId=client)
+        return body
+
+    @classmethod
+    def _wood(cls, client: int, tree: Any, clearance_m: float) -> list[int]:
+        """One static capsule body per wood segment: tight bounding boxes for Bullet's broadphase."""
+        a, b, r = tree.arrays()
+        bodies = []
+        for aa, bb, rr in zip(a, b, r, strict=True):
+            length = float(np.linalg.norm(bb - aa))
+            if length < 1e-9:
+                shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(rr) + clearance_m, physicsClientId=client)
+                bodies.append(cls._static(client, shape, aa))
+                continue
+            shape = p.createCollisionShape(p.GEOM_CAPSULE, radius=float(rr) + clearance_m, height=length,
+                                           physicsClientId=client)
+            bodies.append(cls._static(client, shape, (aa + bb) / 2, _quat_z_to(bb - aa)))
+        return bodies
+
+    @classmethod
+    def _leaves(cls, client: int, tree: Any, clearance_m: float) -> list[tuple[int, int]]:
+        """Colliding leaf clusters as the scene's boxes (0.8 of the semi-axes), inflated: (body, leaf index)."""
+        out = []
+        for i, (centre, semi, quat) in enumerate(zip(tree.leaf_centres, tree.leaf_semi_axes, tree.leaf_orientations,
+                                                     strict=True)):
+            half = np.asarray(semi) * LEAF_BOX_FRACTION + clearance_m
+            shape = p.createCollisionShape(p.GEOM_BOX, halfExtents=half.tolist(), physicsClientId=client)
+            out.append((cls._static(client, shape, centre, tuple(quat)), i))
+        return out
+
+    # --- keeping it current ---------------------------------------------------------------------------
+
+    def refresh(self) -> None:
+        """Move every fruit sphere to its fruit's current position; park the fruit that are off their stems."""
+        for body, (_, fruit) in self._fruit_spheres.items():
+            position = fruit.position_m() if fruit.attached else PARKED_FRUIT_M
+            p.resetBasePositionAndOrientation(body, [float(v) for v in position], (0, 0, 0, 1),
+                                              physicsClientId=self.client)
+        self.refreshes += 1
+
+    def body_count(self) -> int:
+        return p.getNumBodies(physicsClientId=self.client)
+
+    # --- lifetime -------------------------------------------------------------------------------------
+
+    def close(self) -> None:
+        """Disconnect the planning client (the simulated world is not affected)."""
+        if self.client is not None and p.isConnected(physicsClientId=self.client):
+            p.disconnect(physicsClientId=self.client)
+        self.client = None
+
+    def __enter__(self) -> PlanningWorld:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
