@@ -73,7 +73,7 @@ MAST_MASS_KG = 45.0
 LIFT_ORIGIN_M = (0.13, 0.0, 0.10)  # carriage frame at q=0, in the mast frame (mast frame on the deck)
 LIFT_TRAVEL_M = 2.6  # arm base from 0.40 m to 3.00 m above the ground
 LIFT_EFFORT_N = 3000.0
-LIFT_VELOCITY_M_S = 0.5
+LIFT_VELOCITY_M_S = 1.0  # a belt-driven mast lift (platform harvesters run 0.5-1 m/s)
 CARRIAGE_MASS_KG = 12.0
 ARM_MOUNT_XYZ_M = (0.08, 0.0, 0.0)  # arm base on the carriage top
 

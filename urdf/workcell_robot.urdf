@@ -929,7 +929,7 @@
     <child link="lift_carriage"/>
     <origin xyz="0.13 0 0.1" rpy="0 0 0"/>
     <axis xyz="0 0 1"/>
-    <limit effort="3000" velocity="0.5" lower="0" upper="2.6"/>
+    <limit effort="3000" velocity="1" lower="0" upper="2.6"/>
     <dynamics damping="50" friction="0"/>
   </joint>
   <joint name="bin_1_joint" type="fixed">

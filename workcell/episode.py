@@ -51,6 +51,10 @@ VISION_DIAMETER_SIGMA_M = 0.0005
 WEIGHING_SIGMA_KG = 0.03
 DENSITY_RELATIVE_SIGMA = 0.04
 TARE_SETTLE_S = 0.1
+RELEASE_S = 0.25
+"""Time the fingers get to open over a bin."""
+LANDING_S = 0.3
+"""Then the fruit falls about 20 cm and comes to rest; the bin's contents are read after this."""
 """The arm holds still this long before the force sensor is zeroed with the empty, preshaped hand."""
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
@@ -78,6 +82,9 @@ class Target:
     ranking: Ranking | None = None
     wrist_rgb: np.ndarray | None = None
     attempted: bool = False
+    last_mark_s: float | None = None
+    earlier_outcome: str | None = None
+    """Set when this fruit was handled before (e.g. dropped onto a branch and seen again)."""
 
     @property
     def centre_m(self) -> np.ndarray:
@@ -306,7 +313,8 @@ class Episode:
             np.linalg.norm(np.asarray(q.measurement.centre_world_m) - c) > MATCH_RADIUS_M for c in done)]
         if not candidates:
             return None
-        here = self.robot.tcp_pose().position_m
+        # from the last fruit (the arm comes back from the bins to the canopy): a short tour along the wall
+        here = self.handled_centres[-1] if self.handled_centres else self.robot.tcp_pose().position_m
         weights = np.array([1.0, 1.0, 2.0])
         return min(candidates, key=lambda q: float(np.linalg.norm(
             (np.asarray(q.measurement.centre_world_m) - here) * weights)))
@@ -314,9 +322,10 @@ class Episode:
     def _begin(self, percept: Percept) -> Target:
         centre = np.asarray(percept.measurement.centre_world_m, dtype=float)
         fruit = self._truth_of(centre)  # scoring only
+        earlier = self.records[fruit.id].outcome if fruit is not None and fruit.id in self.records else None
         record = self._record_for(fruit, percept)
         target = Target(len(self.handled_centres), percept, record=record, fruit=fruit,
-                        t0_sim=self.sim.sim_time_s, t0_wall=time.perf_counter())
+                        t0_sim=self.sim.sim_time_s, t0_wall=time.perf_counter(), earlier_outcome=earlier)
         self.handled_centres.append(centre)
         if fruit is not None:
             target.monitor = ContactMonitor(self.client, self.robot.body_id, fruit.body_id, fruit.true_diameter_m / 2)
@@ -386,8 +395,8 @@ class Episode:
         radius = m.diameter_m / 2
         chosen = target.approach
         fruit_body = self._body_near(centre)  # the body at the point the hand goes to (what the pads will feel)
-        self.hand.preshape(configuration, self.sim)
-        self._settle(TARE_SETTLE_S)
+        self._mark(target, "reach")
+        self.hand.preshape(configuration, self.sim)  # the arm holds still meanwhile: the tare is at rest
         tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
         grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
         allowance = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
@@ -406,6 +415,7 @@ class Episode:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "grasp", f"only {touching} fingers touch (settled={state.settled})")
 
+        self._mark(target, "grasp")
         # detach: pull back along the approach, twisting (apples) or clipped first (citrus)
         fruit = self.scene.fruit_of_body(fruit_body) if fruit_body is not None else None
         clip = fruit is not None and fruit.detach_method == "clip"
@@ -439,11 +449,20 @@ class Episode:
         grade = self.scenario.grade_of(diameter)
         target.record.estimated_diameter_m = diameter
         target.record.grade_assigned = grade
+        self._mark(target, "detach")
         placed = self._place(grade, fruit_body)
+        self._mark(target, "place")
         if not placed.ok:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "place", placed.reason)
         return AttemptResult(configuration, True, "done")
+
+    def _mark(self, target: Target, stage: str) -> None:
+        """Add the simulated time since the last mark to ``stage`` in the fruit's record."""
+        now = self.sim.sim_time_s
+        last = target.last_mark_s if target.last_mark_s is not None else target.t0_sim
+        target.record.stage_sim_time_s[stage] = target.record.stage_sim_time_s.get(stage, 0.0) + now - last
+        target.last_mark_s = now
 
     def _score(self, target: Target, result: AttemptResult) -> str:
         """The fruit's outcome after an attempt, from the truth (scoring only)."""
@@ -470,13 +489,15 @@ class Episode:
         record = target.record
         if outcome is None:
             outcome = self._score(target, AttemptResult(record.configuration or 0, False, "done"))
+        if target.earlier_outcome is not None and outcome != "picked":
+            outcome = target.earlier_outcome  # a second look at a fruit already lost changes nothing
         record.outcome = outcome
         if target.monitor is not None:
             record.max_contact_force_n = target.monitor.max_force_n
             record.max_contact_pressure_pa = target.monitor.max_pressure_pa
         record.cycle_time_s = self.sim.sim_time_s - target.t0_sim
         record.wall_time_s = time.perf_counter() - target.t0_wall
-        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
+        self.hand.preshape(TRAVEL_CONFIGURATION, self.sim, timeout_s=0.0)  # finishes during the next reach
         self.events.append({"fruit": record.id, "outcome": outcome, "sim_time_s": self.sim.sim_time_s})
 
     # --- helpers --------------------------------------------------------------------------------------
@@ -506,20 +527,28 @@ class Episode:
         allowed = ((fruit_body,) if fruit_body is not None else ()) + self._fruit_touching_robot()
         checker = self.mover.checker(allowed=allowed)
         try:
-            q_goal = self._bin_q.get(grade)
+            # The rack rides the carriage, so the arm joints over a bin do not depend on the lift: keep the
+            # lift where it is and reuse the bin's arm posture, re-solving only if it collides here.
+            lift = float(self.robot.arm_q()[0])
+            q_goal = None
+            cached = self._bin_q.get(grade)
+            if cached is not None:
+                q_goal = np.concatenate([[lift], cached])
+                with checker.session():
+                    if not checker.is_valid(q_goal):
+                        q_goal = None
             if q_goal is None:
-                res = self.mover.ik(checker, pose, [self.robot.arm_q(), *self._ik_seeds()])
-                if not res.ok:
-                    return MoveResult(False, f"no IK over bin {grade}: {res.reason}")
-                q_goal = res.q
-                self._bin_q[grade] = q_goal
+                q_goal = self.mover.ik_at_lift(checker, pose, lift)
+                if q_goal is None:
+                    return MoveResult(False, f"no collision-free posture over bin {grade} at lift {lift:.2f} m")
+                self._bin_q[grade] = q_goal[1:].copy()
             move = self.mover.plan_to(checker, q_goal)
         finally:
             checker.close()
         if not move.ok:
             return move
-        self.hand.open(self.sim)
-        self._settle(0.4)
+        self.hand.open(self.sim, timeout_s=RELEASE_S)
+        self._settle(LANDING_S)
         return MoveResult(True)
 
     def _settle(self, duration_s: float) -> None:

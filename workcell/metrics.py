@@ -53,6 +53,9 @@ class FruitRecord:
     true_mass_kg: float | None = None
     bin_landed: str | None = None
     configurations_tried: list[int] = field(default_factory=list)
+    stage_sim_time_s: dict[str, float] = field(default_factory=dict)
+    """Simulated time per pick stage: reach, grasp (preshape, approach, close), detach (pull, twist,
+    weigh), place (transport, release, landing)."""
     failures: list[str] = field(default_factory=list)
     reason: str | None = None
 

@@ -23,7 +23,7 @@ log = logging.getLogger(__name__)
 
 POSITION_GAIN = 0.4
 VELOCITY_GAIN = 1.0
-SETTLE_TOLERANCE_RAD = 0.003
+SETTLE_TOLERANCE_RAD = 0.005
 
 
 @dataclass(frozen=True)

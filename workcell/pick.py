@@ -38,9 +38,9 @@ TWIST_RAD = np.pi / 2
 PULL_BACK_M = 0.10
 APPROACH_SPEED_SCALE = 0.5
 """Fraction of the joint speed limits for the straight approach into the canopy."""
-DETACH_SPEED_SCALE = 0.6
+DETACH_SPEED_SCALE = 1.0
 """Pull-and-twist is slow, so the stem (not the grip) is what gives."""
-WEIGH_SETTLE_S = 0.25
+WEIGH_SETTLE_S = 0.15
 """Hold still this long before reading the wrist force-torque sensor."""
 
 
@@ -84,7 +84,7 @@ class Mover:
         self.disabled_pairs = disabled_collision_pairs(robot.spec.srdf_path)
         self.velocity_limit = robot.arm_velocity_limit * planner_config.max_joint_velocity_scale
         self.acceleration_limit = np.full(len(robot.arm_joint_indices), planner_config.max_acceleration_rad_s2)
-        self.acceleration_limit[0] = min(self.acceleration_limit[0], 1.5)  # the lift carriage: m/s^2
+        self.acceleration_limit[0] = min(self.acceleration_limit[0], 2.0)  # the lift carriage: m/s^2
         self.tracking_errors_m: list[float] = []
         self._tcp_in_flange: np.ndarray | None = None
 
@@ -101,6 +101,16 @@ class Mover:
             return solve_ik(checker, pose.position_m, pose.quaternion_xyzw, analytic + list(seeds), self.rng,
                             checker.is_valid, random_seeds=4, stop_after=6, refinements=1)
 
+    def ik_at_lift(self, checker: CollisionChecker, pose: TcpPose, lift_m: float) -> np.ndarray | None:
+        """The closed-form solution for ``pose`` with the lift held at ``lift_m`` that is collision-free
+        and nearest the working posture (exact: no numerical polishing, so the lift cannot drift)."""
+        with self.clock.timed("planning"), checker.session():
+            reference = self.working_reference()
+            for q in self.analytic_seeds(pose, reference, lift_offsets_m=None, lift_m=lift_m):
+                if checker.is_valid(q):
+                    return q
+        return None
+
     def working_reference(self) -> np.ndarray:
         """The arm posture family every working pose should stay near: the "ready" keyframe's elbow and
         wrist branch (short moves between fruit and bins, no elbow flips), at the current lift height."""
@@ -108,8 +118,10 @@ class Mover:
         ready[0] = self.robot.arm_q()[0]
         return ready
 
-    def analytic_seeds(self, pose: TcpPose, reference_q: np.ndarray, lift_offsets_m=(0.0, -0.2, 0.2, -0.4, 0.4)):
-        """Closed-form UR5e solutions for the TCP pose at a few lift heights around the target's, nearest first."""
+    def analytic_seeds(self, pose: TcpPose, reference_q: np.ndarray, lift_offsets_m=(0.0, -0.2, 0.2, -0.4, 0.4),
+                       lift_m: float | None = None):
+        """Closed-form UR5e solutions for the TCP pose at a few lift heights around the target's (or at
+        ``lift_m`` only), nearest ``reference_q`` first."""
         if self._tcp_in_flange is None:
             from workcell.motion import flange_from_tcp
 
@@ -123,8 +135,9 @@ class Mover:
         lo, hi = self.robot.arm_lower, self.robot.arm_upper
         base_z = float((self.robot.world_from_base() @ base_link_from_arm_base(0.0))[2, 3]) + d[0]
         out: list[np.ndarray] = []
-        for offset in lift_offsets_m:
-            lift = float(np.clip(pose.position_m[2] - base_z + offset, lo[0], hi[0]))
+        lifts = [lift_m] if lift_m is not None else [
+            float(np.clip(pose.position_m[2] - base_z + offset, lo[0], hi[0])) for offset in lift_offsets_m]
+        for lift in lifts:
             world_from_arm_base = self.robot.world_from_base() @ base_link_from_arm_base(lift)
             target = np.linalg.inv(world_from_arm_base) @ world_from_flange
             for sol in ur_ik(target, d, a):
@@ -138,7 +151,7 @@ class Mover:
         start = self.robot.arm_q()
         with self.clock.timed("planning"), checker.session():
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
-                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, simplify=self.cfg.simplify,
+                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, simplify="rope" if self.cfg.simplify else False,
                           seed=int(self.rng.integers(2**31 - 1)), **checker.plan_options())
         if not result.ok:
             return MoveResult(False, f"plan:{result.failure.value}: {result.reason}")

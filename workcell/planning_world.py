@@ -44,6 +44,10 @@ log = logging.getLogger(__name__)
 DEFAULT_CLEARANCE_M = 0.01
 """Obstacle inflation: planned states keep robot points this far from obstacles (the 1 cm margin)."""
 
+DEFAULT_DISTANCE_RANGE_M = 0.1
+"""Bullet reports pairs closer than this with their distance (its contact breaking threshold): the
+checker reads a state's clearance from them and skips that far along a motion (conservative advancement)."""
+
 PARKED_FRUIT_M = (0.0, 0.0, -50.0)
 """Where a fruit sphere waits while its fruit is off the stem: far below the (raised) ground."""
 
@@ -85,7 +89,8 @@ class PlanningWorld:
     # --- building -------------------------------------------------------------------------------------
 
     @classmethod
-    def from_scene(cls, scene: Any, clearance_m: float = DEFAULT_CLEARANCE_M) -> PlanningWorld:
+    def from_scene(cls, scene: Any, clearance_m: float = DEFAULT_CLEARANCE_M,
+                   distance_range_m: float = DEFAULT_DISTANCE_RANGE_M) -> PlanningWorld:
         """Copy ``scene``'s obstacles (inflated by ``clearance_m``) and its robot into a new DIRECT client."""
         from workcell.bins import Bin
 
@@ -93,6 +98,8 @@ class PlanningWorld:
             raise ValueError(f"clearance_m must be a finite number >= 0, got {clearance_m!r}")
         client = p.connect(p.DIRECT)
         try:
+            # set before any body exists: static bodies' bounding boxes are padded by it once, at creation
+            p.setPhysicsEngineParameter(contactBreakingThreshold=distance_range_m, physicsClientId=client)
             sim_body_of: dict[int, int] = {}
             robot = scene.robot
             pos, orn = p.getBasePositionAndOrientation(robot.body_id, physicsClientId=scene.client)

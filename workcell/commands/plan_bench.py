@@ -3,9 +3,12 @@
 The query generator uses the scene's ground-truth fruit positions (a benchmark poses queries; it is not
 perception). A query: from the arm's current configuration (the "ready" keyframe, then the previous
 query's goal, as when the arm goes from fruit to fruit) to an IK goal whose TCP stands 8-10 cm in front
-of a fruit on the free side (TCP z along +x into the canopy, hand as in "ready"). Fruit that have no
-verified collision-free IK goal are out of reach and are not counted as queries. Every solved path is
-re-checked without the safety margin at 5 mm TCP resolution.
+of a fruit on the free side (TCP z along +x into the canopy, hand as in "ready"). The goal is the
+verified IK solution nearest the "ready" posture at the fruit's height (the episode's working posture
+family, as ``workcell.pick.Mover`` asks for it); solutions that wind a joint more than a half turn away
+from "ready" (another elbow or wrist branch) are rejected. Fruit that have no such collision-free IK goal
+are out of reach and are not counted as queries. Every solved path is re-checked at 5 mm TCP
+resolution (in the planning world: against the inflated obstacles).
 """
 
 from __future__ import annotations
@@ -28,6 +31,8 @@ CLEARANCE_M = 0.01
 WINDOW_RAD = math.pi
 """Multi-turn wrist joints are sampled within a half turn beyond start and goal."""
 VERIFY_STEP_M = 0.005
+BRANCH_LIMIT_RAD = math.pi
+"""A goal joint farther than this from the "ready" posture is on another IK branch (rejected)."""
 
 
 @dataclass(frozen=True)
@@ -45,7 +50,7 @@ def generate_queries(scene, checker, count: int, rng: np.random.Generator, max_a
 
     robot = scene.robot
     ready = np.asarray(robot.spec.keyframes["ready"], dtype=float)
-    _, quat = checker.tcp_pose(ready)
+    ready_tcp, quat = checker.tcp_pose(ready)
     approach = np.array([1.0, 0.0, 0.0])
     queries: list[ReachQuery] = []
     start = ready
@@ -57,8 +62,10 @@ def generate_queries(scene, checker, count: int, rng: np.random.Generator, max_a
         centre = fruit.position_m()
         standoff = float(rng.uniform(*STANDOFF_M))
         target = centre - approach * (0.5 * fruit.true_diameter_m + standoff)
-        ik = solve_ik(checker, target, quat, [start, ready], rng, checker.is_valid, random_seeds=6)
-        if not ik.ok:
+        at_height = ready.copy()  # "ready" with the lift carrying the TCP to the fruit's height
+        at_height[0] = np.clip(ready[0] + target[2] - ready_tcp[2], checker.lower[0], checker.upper[0])
+        ik = solve_ik(checker, target, quat, [at_height, ready, start], rng, checker.is_valid, random_seeds=6)
+        if not ik.ok or np.max(np.abs(ik.q - ready)[1:]) > BRANCH_LIMIT_RAD:
             continue
         queries.append(ReachQuery(len(queries), fruit.id, start.copy(), ik.q, target))
         start = ik.q
@@ -146,6 +153,7 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
             "queries": len(per), "solved": solved,
             "solved_fraction": solved / len(per) if per else float("nan"),
             "verified": sum(1 for _, r, v in per if r.ok and v),
+            "solved_within_limit": int(np.sum(times <= time_limit_s)),
             "time_s_median": float(np.median(times)) if len(times) else float("nan"),
             "time_s_p90": float(np.percentile(times, 90)) if len(times) else float("nan"),
             "time_s_max": float(times.max()) if len(times) else float("nan"),
@@ -154,7 +162,8 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
             "runs": [{"query": q.index, "fruit_id": q.fruit_id, "ok": r.ok, "verified": v,
                       "failure": None if r.ok else r.failure.value, "time_s": r.planning_time_s,
                       "simplify_time_s": r.simplify_time_s, "path_length": r.path_length if r.ok else None,
-                      "validity_checks": r.validity_checks, "status": r.status} for q, r, v in per],
+                      "validity_checks": r.validity_checks, "iterations": r.iterations,
+                      "status": r.status} for q, r, v in per],
         }
 
     per_planner = {name: summary(per) for name, per in results.items()}
