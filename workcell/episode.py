@@ -192,7 +192,8 @@ class Episode:
 
             eye, target = self._video_view()
             self.video = VideoRecorder(self.sim, self.video_path, eye_m=eye, target_m=target,
-                                       renderer=self.renderer.flag)
+                                       renderer=self.renderer.flag,
+                                       follow=lambda: self.robot.tcp_pose().position_m)
         self._bin_q: dict[str, np.ndarray] = {}
 
     def close(self) -> None:
@@ -612,10 +613,10 @@ class Episode:
         return record
 
     def _video_view(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        section = self.scenario.episode.working_section
-        centre = (np.asarray(section.min_m) + np.asarray(section.max_m)) / 2
-        eye = (float(centre[0]) - 2.6, float(centre[1]) - 2.2, float(centre[2]) + 0.6)
-        return eye, (float(centre[0]) - 0.3, float(centre[1]), float(centre[2]) - 0.3)
+        """Behind and to the right of the platform, looking at the hand (the recorder then follows it)."""
+        target = self.robot.tcp_pose().position_m
+        eye = target + np.array([-1.1, -1.2, 0.45])
+        return tuple(eye.tolist()), tuple(target.tolist())
 
     # --- the whole episode ----------------------------------------------------------------------------
 

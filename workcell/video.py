@@ -25,10 +25,16 @@ class VideoRecorder:
 
     def __init__(self, sim: Simulation, path: str | os.PathLike, *, eye_m, target_m,
                  width_px: int = 640, height_px: int = 480, fps: float = 15.0, fov_deg: float = 60.0,
-                 renderer: int = p.ER_TINY_RENDERER) -> None:
+                 renderer: int = p.ER_TINY_RENDERER, follow=None, follow_gain: float = 0.08) -> None:
+        """``follow``: an optional callable giving a world point (e.g. the TCP) that the camera pans to,
+        smoothly (``follow_gain`` per frame), keeping the eye's offset from the target."""
         self.sim = sim
         self.path = Path(path)
         self.width_px, self.height_px, self.fps = width_px, height_px, fps
+        self._eye = np.asarray(eye_m, dtype=float)
+        self._target = np.asarray(target_m, dtype=float)
+        self._follow = follow
+        self._gain = follow_gain
         self._view = p.computeViewMatrix(eye_m, target_m, (0, 0, 1), physicsClientId=sim.client)
         self._proj = p.computeProjectionMatrixFOV(fov_deg, width_px / height_px, 0.05, 20.0,
                                                   physicsClientId=sim.client)
@@ -47,6 +53,12 @@ class VideoRecorder:
         sim.add_hook(self)
 
     def frame(self) -> np.ndarray:
+        if self._follow is not None:
+            offset = self._eye - self._target
+            self._target = self._target + self._gain * (np.asarray(self._follow(), dtype=float) - self._target)
+            self._eye = self._target + offset
+            self._view = p.computeViewMatrix(self._eye.tolist(), self._target.tolist(), (0, 0, 1),
+                                             physicsClientId=self.sim.client)
         _, _, rgba, _, _ = p.getCameraImage(self.width_px, self.height_px, self._view, self._proj,
                                             renderer=self._renderer, physicsClientId=self.sim.client)
         return np.asarray(rgba, dtype=np.uint8).reshape(self.height_px, self.width_px, 4)[:, :, :3]
