@@ -41,7 +41,9 @@ def main(argv: list[str] | None = None) -> int:
                    "checks_median": float(np.median(checks)) if checks else float("nan"),
                    "failures": s["failures"]}
             figures[scenario][name] = row
+            row["solved_within_limit"] = s["solved_within_limit"]
             sys.stdout.write(f"{scenario:7s} {name:10s} solved {s['solved']:3d}/{s['queries']:3d} "
+                             f"({s['solved_within_limit']:3d} within {args.time_limit:g} s) "
                              f"median {s['time_s_median'] * 1e3:7.1f} ms  p90 {s['time_s_p90'] * 1e3:7.1f} ms  "
                              f"checks median {row['checks_median']:6.0f}  failures {s['failures']}\n")
         sys.stdout.write(f"{scenario}: {total:.1f} s in all\n")

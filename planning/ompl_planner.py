@@ -6,11 +6,15 @@ object lives inside one :func:`plan` call, so nothing leaks at interpreter exit.
 
 Determinism. OMPL's random numbers come from a process-wide seed generator: :func:`plan` reseeds it
 from the caller's ``seed`` before it creates any OMPL object, so the space's samplers, the planner
-and the simplifier draw the same numbers every time. A planner that stops on its own (RRTConnect,
-KPIECE1: first exact solution) or on ``max_iterations`` then returns the same path bit for bit. Two
-things are not reproducible and are documented rather than hidden: an anytime planner (RRT*, BIT*)
-stopped by the wall-clock limit, and PRM, whose OMPL implementation looks for a solution in a second
-thread while the roadmap grows.
+and the simplifier draw the same numbers every time. By default every stage stops on a *count*, not
+on the clock: the planner after ``max_iterations`` iterations (OMPL evaluates the termination
+condition once per iteration), the simplifier after ``simplify_steps`` shortcut attempts, so the same
+seed gives the same path bit for bit on a quiet or a loaded machine, in any process. The wall clock
+(``WALL_CLOCK_SAFETY_FACTOR * time_limit_s``) is only a last-resort stop far above normal. With
+``max_iterations=None`` the planner stops on ``time_limit_s`` instead (load-dependent). PRM is never
+reproducible: OMPL's PRM looks for a solution in a second thread while the roadmap grows, and a
+Python termination condition cannot run there (it would need the GIL ``solve()`` holds), so PRM always
+stops on OMPL's own timer.
 """
 
 from __future__ import annotations
@@ -129,8 +133,16 @@ def _check_bounds(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[
 DEFAULT_RANGE_M = 0.15
 """RRT-family extension length in the lever-arm metric (m of robot-point travel) when ``motion_step_m`` is set."""
 
-SIMPLIFY_BUDGET_FRACTION = 0.25
-"""Simplification stops after this fraction of the time limit (shortcutting has diminishing returns)."""
+DEFAULT_MAX_ITERATIONS = 4000
+"""The planner's deterministic budget (iterations). Sized on the shipped reach queries: the solved ones
+need a median of ~15 and at most a few hundred; the budget is what a 1 s time limit buys on a quiet core."""
+
+WALL_CLOCK_SAFETY_FACTOR = 10.0
+"""With an iteration budget, the wall clock stops a call only after this many times ``time_limit_s``."""
+
+DEFAULT_SIMPLIFY_STEPS = 12
+"""Shortcut attempts of the simplifier (vertex reduction): most of the length gain for a bounded count of
+checks. Each attempt checks one shortcut motion (stopping at its first invalid state)."""
 
 REPAIRS = 2
 """Re-plans with half the motion step when a finished path fails the fine re-check (rare with a margin)."""
@@ -148,7 +160,8 @@ def plan(
     resolution: float = 0.01,
     simplify: bool | str = True,
     seed: int = 0,
-    max_iterations: int | None = None,
+    max_iterations: int | None = DEFAULT_MAX_ITERATIONS,
+    simplify_steps: int = DEFAULT_SIMPLIFY_STEPS,
     try_direct: bool = True,
     lever_arms_m: Sequence[float] | None = None,
     verify_tcp_step_m: float = 0.005,
@@ -175,17 +188,19 @@ def plan(
     ``[min(start, goal) - window_rad, max(start, goal) + window_rad]`` (the +-2 pi wrists): a reach never
     needs the wrist to wind an extra turn, and the sampler then wastes no time there.
 
-    ``time_limit_s`` bounds the solve; simplification gets :data:`SIMPLIFY_BUDGET_FRACTION` of it on top. ``simplify`` is
-    ``True``/``"fast"`` (vertex reduction), ``"rope"`` (plus rope shortcutting), ``"full"`` (OMPL's whole
-    ``PathSimplifier.simplify``) or ``False``. ``max_iterations`` additionally stops the planner after that
-    many iterations (makes anytime planners reproducible). With ``try_direct`` the straight joint-space motion
-    is checked first and returned when free.
+    Budgets (see the module docstring on determinism): ``max_iterations`` stops the planner after that many
+    iterations (default :data:`DEFAULT_MAX_ITERATIONS`; anytime planners use all of them), and the wall clock
+    only at ``WALL_CLOCK_SAFETY_FACTOR * time_limit_s``. ``max_iterations=None``: the planner stops at
+    ``time_limit_s`` (not reproducible under load). ``simplify`` is ``True``/``"fast"`` (vertex reduction,
+    ``simplify_steps`` shortcut attempts), ``"rope"`` (plus rope shortcutting), ``"full"`` (OMPL's whole
+    ``PathSimplifier.simplify``, its loop bounded by ``simplify_steps`` rounds) or ``False``. With
+    ``try_direct`` the straight joint-space motion is checked first and returned when free.
 
     Re-check: when ``tcp_position_m`` (FK of the TCP) is given, every returned path is re-checked by bisection
     until consecutive checked states put the TCP at most ``verify_tcp_step_m`` apart; else, when
     ``lever_arms_m`` is given, at the lever-arm bound of that step. The re-check uses ``verify_is_valid``
     (e.g. the checker without its margin; default ``is_valid``). A path that fails it is re-planned with half
-    the motion step (at most :data:`REPAIRS` times, within the time limit) before ``PATH_INVALID``.
+    the motion step (at most :data:`REPAIRS` times, each with the same budgets) before ``PATH_INVALID``.
 
     Never raises for a bad request or an infeasible problem: returns ``PlanResult(ok=False, ...)``.
     """
@@ -213,6 +228,8 @@ def plan(
             raise ValueError(f"simplify must be one of {SIMPLIFY_MODES}, got {simplify!r}")
         if max_iterations is not None and (not isinstance(max_iterations, int) or max_iterations < 1):
             raise ValueError(f"max_iterations must be a positive integer, got {max_iterations!r}")
+        if not isinstance(simplify_steps, int) or simplify_steps < 1:
+            raise ValueError(f"simplify_steps must be a positive integer, got {simplify_steps!r}")
         arms = None if lever_arms_m is None else _as_vector(lever_arms_m, dof, "lever_arms_m")
         if arms is not None and np.any(arms <= 0):
             raise ValueError("every lever arm must be positive")
@@ -229,9 +246,13 @@ def plan(
     def checks() -> int:
         return guard.calls + (verifier.calls if verifier is not guard else 0)
 
+    iterations = 0
+    simplify_checks = 0
+
     def failed(failure: PlanFailure, reason: str, status: str = "") -> PlanResult:
         log.debug("plan %s failed: %s (%s)", label, failure.value, reason)
-        return PlanResult.failed(failure, reason, label, dof, time.perf_counter() - t0, checks(), status)
+        return PlanResult.failed(failure, reason, label, dof, time.perf_counter() - t0, checks(), status,
+                                 iterations)
 
     def checker_error() -> PlanResult | None:
         for g in (guard, verifier):
@@ -252,29 +273,34 @@ def plan(
         return checker_error() or failed(PlanFailure.GOAL_IN_COLLISION, "the goal configuration is in collision")
 
     plan_lower, plan_upper = _planning_bounds(start_v, goal_v, lower_v, upper_v, window_rad)
-    deadline = t0 + time_limit_s
+    counted = max_iterations is not None and not PLANNERS[name].threaded
+    wall_s = time_limit_s * (WALL_CLOCK_SAFETY_FACTOR if counted else 1.0)
+    deadline = t0 + wall_s
     step = motion_step_m
     simplify_time_s = 0.0
     failure_text = ""
     for attempt in range(1 + (REPAIRS if step is not None else 0)):
-        budget_s = time_limit_s if attempt == 0 else deadline - time.perf_counter()
+        budget_s = deadline - time.perf_counter()
         if budget_s <= 0:
             break
         problem = _Problem(start_v, goal_v, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
                            None if step is None else arms, step,
                            (range_m or DEFAULT_RANGE_M) if step is not None else None, simplify,
-                           seed + attempt, max_iterations, try_direct)
+                           seed + attempt, max_iterations if counted else None, simplify_steps, try_direct)
         ompl_level = "LOG_DEBUG" if log.isEnabledFor(logging.DEBUG) else "LOG_ERROR"
         with _ompl_log_level(ompl_level):
             solved = _solve(problem, guard)
         simplify_time_s += solved.simplify_time_s
+        iterations += solved.iterations
+        simplify_checks += solved.simplify_checks
         if (err := checker_error()) is not None:
             return err
         if solved.path_q is None:
             if attempt == 0:
-                return failed(PlanFailure.TIMEOUT, f"{label} found no exact solution within {time_limit_s:g} s"
-                              + (f" / {max_iterations} iterations" if max_iterations else "")
-                              + f" ({solved.status})", solved.status)
+                budget = (f"{max_iterations} iterations (wall-clock stop {wall_s:g} s)" if counted
+                          else f"{time_limit_s:g} s")
+                return failed(PlanFailure.TIMEOUT, f"{label} found no exact solution within {budget} "
+                              f"({solved.status})", solved.status)
             break
         path_q = solved.path_q
         path_q[0], path_q[-1] = start_v, goal_v  # exact endpoints (OMPL copies them; keep them bit-exact)
@@ -290,6 +316,8 @@ def plan(
                 ok=True, path_q=path_q, failure=None, reason="", planning_time_s=time.perf_counter() - t0,
                 planner=label, path_length=_length(path_q), simplify_time_s=simplify_time_s,
                 raw_path_length=solved.raw_length, validity_checks=checks(), status=solved.status,
+                iterations=iterations, recheck_checks=0 if check is None else check.checks,
+                simplify_checks=simplify_checks,
             )
         failure_text = (f"path segment {check.segment_index} collides when re-checked at "
                         f"{verify_tcp_step_m * 1000:g} mm TCP resolution")
@@ -297,7 +325,7 @@ def plan(
         if step is None:
             break
         step = step / 2
-    return failed(PlanFailure.PATH_INVALID, failure_text or f"no path passed the re-check within {time_limit_s:g} s")
+    return failed(PlanFailure.PATH_INVALID, failure_text or f"no path passed the re-check within {wall_s:g} s")
 
 
 def _planning_bounds(start_v: np.ndarray, goal_v: np.ndarray, lower_v: np.ndarray, upper_v: np.ndarray,
@@ -327,6 +355,7 @@ class _Problem:
     simplify: bool | str
     seed: int
     max_iterations: int | None
+    simplify_steps: int
     try_direct: bool
 
 
@@ -336,6 +365,8 @@ class _Solved:
     raw_length: float
     simplify_time_s: float
     status: str
+    iterations: int = 0
+    simplify_checks: int = 0
 
 
 def _length(path_q: np.ndarray) -> float:
@@ -371,8 +402,8 @@ def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable
         def checkMotion(self, s1, s2, *last_valid):  # noqa: N802 (OMPL's name)
             if last_valid:
                 raise NotImplementedError("checkMotion with lastValid is not provided")
-            a = np.fromiter((s1[j] for j in range(dof)), float, dof)
-            b = np.fromiter((s2[j] for j in range(dof)), float, dof)
+            a = np.array([s1[j] for j in range(dof)])
+            b = np.array([s2[j] for j in range(dof)])
             if not valid_x(b):
                 return False
             d = b - a
@@ -408,7 +439,7 @@ def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
     def valid_x(x: np.ndarray) -> bool:
         return guard(x / scale)
 
-    si.setStateValidityChecker(lambda state: valid_x(np.fromiter((state[j] for j in range(dof)), float, dof)))
+    si.setStateValidityChecker(lambda state: valid_x(np.array([state[j] for j in range(dof)])))
     if pr.motion_step_m is not None:
         si.setStateValidityCheckingResolution(min(1.0, pr.motion_step_m / space.getMaximumExtent()))
         si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, valid_x))
@@ -438,54 +469,54 @@ def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
         # need the GIL there while solve() holds it (deadlock), so PRM gets OMPL's own timer.
         ptc = ob.timedPlannerTerminationCondition(pr.time_limit_s)
     else:
-        ptc = _budget_condition(ob, pr.time_limit_s, pr.max_iterations, guard)
-    status = ss.solve(ptc)
+        ptc = _Budget(pr.time_limit_s, pr.max_iterations, guard)
+    status = ss.solve(ob.PlannerTerminationCondition(ptc) if isinstance(ptc, _Budget) else ptc)
+    iterations = ptc.calls if isinstance(ptc, _Budget) else 0
     status_text = status.asString()
     if guard.error is not None or not ss.haveExactSolutionPath():
-        return _Solved(None, float("nan"), 0.0, status_text)
+        return _Solved(None, float("nan"), 0.0, status_text, iterations)
 
     path = og.PathGeometric(ss.getSolutionPath())
     simplify_time_s = 0.0
+    simplify_checks = guard.calls
     if pr.simplify:
         ts = time.perf_counter()
         simplifier = og.PathSimplifier(si)
-        budget = _budget_condition(ob, SIMPLIFY_BUDGET_FRACTION * pr.time_limit_s, None, guard)
+        steps = pr.simplify_steps
+        empty = max(2, steps // 3)  # attempts in a row without a shortcut before giving up
         if pr.simplify == "full":
-            simplifier.simplify(path, budget)
+            simplifier.simplify(path, ob.PlannerTerminationCondition(_Budget(pr.time_limit_s, steps, guard)))
         elif pr.simplify == "rope":
-            simplifier.reduceVertices(path)
-            if not budget():
-                simplifier.ropeShortcutPath(path)
-            if not budget():
-                simplifier.reduceVertices(path)
-        else:  # fast: vertex reduction only (most of the gain for a fraction of the checks)
-            simplifier.reduceVertices(path)
-            if not budget():
-                simplifier.reduceVertices(path)
+            simplifier.reduceVertices(path, steps, empty)
+            simplifier.ropeShortcutPath(path)
+        else:  # fast: vertex reduction only (most of the gain for a bounded count of checks)
+            simplifier.reduceVertices(path, steps, empty)
         simplify_time_s = time.perf_counter() - ts
+    simplify_checks = guard.calls - simplify_checks
     states = path.getStates()
     path_q = np.array([[s[j] for j in range(dof)] for s in states], dtype=float) / scale
     raw = og.PathGeometric(ss.getSolutionPath()).getStates()
     raw_q = np.array([[s[j] for j in range(dof)] for s in raw], dtype=float) / scale
-    return _Solved(path_q, _length(raw_q), simplify_time_s, status_text)
+    return _Solved(path_q, _length(raw_q), simplify_time_s, status_text, iterations, simplify_checks)
 
 
-def _budget_condition(ob, time_limit_s: float, max_iterations: int | None, guard: _GuardedValidity):
-    """A termination condition on wall time and, optionally, on the number of planner iterations.
+class _Budget:
+    """A termination condition on a count of evaluations and, as a safety net, on wall time.
 
-    OMPL evaluates the condition once per planner iteration, so an iteration count is a budget that
-    does not depend on machine load. It also stops as soon as the validity function has failed.
+    OMPL evaluates the condition once per planner iteration, so ``max_iterations`` is a budget that does
+    not depend on machine load. It also stops as soon as the validity function has failed.
     """
-    deadline = time.perf_counter() + time_limit_s
-    calls = 0
 
-    def should_stop() -> bool:
-        nonlocal calls
-        calls += 1
-        if guard.error is not None:
-            return True
-        if max_iterations is not None and calls > max_iterations:
-            return True
-        return time.perf_counter() >= deadline
+    def __init__(self, time_limit_s: float, max_iterations: int | None, guard: _GuardedValidity) -> None:
+        self.deadline = time.perf_counter() + time_limit_s
+        self.max_iterations = max_iterations
+        self.guard = guard
+        self.calls = 0
 
-    return ob.PlannerTerminationCondition(should_stop)
+    def __call__(self) -> bool:
+        self.calls += 1
+        if self.guard.error is not None:
+            return True
+        if self.max_iterations is not None and self.calls > self.max_iterations:
+            return True
+        return time.perf_counter() >= self.deadline

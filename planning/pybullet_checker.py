@@ -140,6 +140,8 @@ class CollisionChecker:
         self._dof = len(self._arm_joints)
         self.lower = np.array(robot.arm_lower, dtype=float)
         self.upper = np.array(robot.arm_upper, dtype=float)
+        self._lower_tol = self.lower - 1e-9
+        self._upper_tol = self.upper + 1e-9
         self.obstacle_body_ids = None if obstacle_body_ids is None else frozenset(int(b) for b in obstacle_body_ids)
         self.allowed_body_ids = frozenset(int(b) for b in allowed_body_ids)
         self.target = target
@@ -314,7 +316,7 @@ class CollisionChecker:
 
     def set_twin_q(self, q: Sequence[float]) -> None:
         self._last_tcp = None
-        p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, [[float(v)] for v in q],
+        p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, np.asarray(q, dtype=float).reshape(-1, 1).tolist(),
                                    physicsClientId=self.client)
 
     # --- the check ---------------------------------------------------------------------------------------
@@ -365,26 +367,31 @@ class CollisionChecker:
 
     def _check(self, q: Sequence[float], margin_m: float) -> bool:
         q = np.asarray(q, dtype=float)
-        if q.shape != (self._dof,) or not np.all(np.isfinite(q)):
-            return False
-        if np.any(q < self.lower - 1e-9) or np.any(q > self.upper + 1e-9):
+        # one comparison pass: NaN fails both, so it also rejects non-finite values
+        if q.shape != (self._dof,) or not ((q >= self._lower_tol) & (q <= self._upper_tol)).all():
             return False
         self.checks += 1
+        if self.world is not None:  # the hot path of planning: the twin is always in place there
+            return self._check_placed(q, margin_m)
         with self.session():
-            self.set_twin_q(q)
-            if self._attached_id is not None:
-                self._place_attached()
-            p.performCollisionDetection(physicsClientId=self.client)
-            tcp = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
-                                 physicsClientId=self.client)[4]
-            self._last_tcp = (q.copy(), np.array(tcp))
-            for r in p.getContactPoints(bodyA=self.twin_id, physicsClientId=self.client):
-                if r[8] < margin_m and self._counted(Contact(r), margin_m):
+            return self._check_placed(q, margin_m)
+
+    def _check_placed(self, q: np.ndarray, margin_m: float) -> bool:
+        client = self.client
+        self._last_tcp = None
+        p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, q.reshape(-1, 1).tolist(), physicsClientId=client)
+        if self._attached_id is not None:
+            self._place_attached()
+        p.performCollisionDetection(physicsClientId=client)
+        tcp = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True, physicsClientId=client)[4]
+        self._last_tcp = (q.copy(), tcp)
+        for r in p.getContactPoints(bodyA=self.twin_id, physicsClientId=client):
+            if r[8] < margin_m and self._counted(Contact(r), margin_m):
+                return False
+        if self._attached_id is not None:
+            for r in p.getContactPoints(bodyA=self._attached_id, physicsClientId=client):
+                if r[8] < margin_m and self._counted_attached(int(r[2])):
                     return False
-            if self._attached_id is not None:
-                for r in p.getContactPoints(bodyA=self._attached_id, physicsClientId=self.client):
-                    if r[8] < margin_m and self._counted_attached(int(r[2])):
-                        return False
         return True
 
     def _counted_attached(self, body_b: int) -> bool:
@@ -491,7 +498,7 @@ class CollisionChecker:
         """
         q = np.asarray(q, dtype=float)
         if self._last_tcp is not None and np.array_equal(q, self._last_tcp[0]):
-            return self._last_tcp[1].copy()
+            return np.array(self._last_tcp[1])
         return self.tcp_pose(q)[0]
 
     def default_motion_step_m(self) -> float:

@@ -55,14 +55,20 @@ class PlanResult:
     validity_checks: int = 0
     status: str = ""
     """OMPL's planner status string (e.g. 'Exact solution', 'Timeout'), or '' when OMPL was not run."""
+    simplify_checks: int = 0
+    """The share of ``validity_checks`` spent simplifying."""
+    recheck_checks: int = 0
+    """The share of ``validity_checks`` spent re-checking the finished path at the fine TCP step."""
+    iterations: int = 0
+    """Planner iterations used (the deterministic budget counts these; 0 when OMPL's solver was not run)."""
 
     @staticmethod
     def failed(failure: PlanFailure, reason: str, planner: str, dof: int, planning_time_s: float = 0.0,
-               validity_checks: int = 0, status: str = "") -> PlanResult:
+               validity_checks: int = 0, status: str = "", iterations: int = 0) -> PlanResult:
         return PlanResult(
             ok=False, path_q=np.empty((0, max(dof, 0))), failure=failure, reason=reason,
             planning_time_s=planning_time_s, planner=planner, path_length=float("nan"),
-            validity_checks=validity_checks, status=status,
+            validity_checks=validity_checks, status=status, iterations=iterations,
         )
 
 

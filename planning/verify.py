@@ -81,34 +81,52 @@ def recheck_path_tcp(
 ) -> PathCheck:
     """Check a path so that consecutive checked states put the TCP at most ``tcp_step_m`` apart.
 
-    Adaptive bisection on the measured TCP positions (FK), so it costs about ``TCP path length /
-    tcp_step_m`` checks rather than the worst-case lever-arm bound of :func:`recheck_path`.
+    Each segment is first split evenly by its TCP chord (``ceil(chord / tcp_step_m)`` parts, checked in
+    bisection order so a collision shows early), then any part whose ends are still farther apart than
+    ``tcp_step_m`` (the TCP moves on an arc) is bisected on the measured TCP positions (FK). It costs
+    about ``TCP path length / tcp_step_m`` checks, rather than the worst-case lever-arm bound of
+    :func:`recheck_path` or the up-to-2x of pure bisection. ``tcp_position_m`` is asked right after the
+    state was checked (a checker can answer from the same pass).
     """
+    from planning.ompl_planner import bisection_fractions
+
     path_q = np.asarray(path_q, dtype=float)
     if len(path_q) == 0:
         return PathCheck(ok=False, checks=0)
     checks = 0
 
-    def check(q: np.ndarray) -> bool:
+    def check(q: np.ndarray) -> np.ndarray | None:
+        """The TCP position at ``q`` when valid, None when not."""
         nonlocal checks
         checks += 1
-        return bool(is_valid(q))
+        return np.asarray(tcp_position_m(q), dtype=float) if is_valid(q) else None
 
-    if not check(path_q[0]):
+    pa = check(path_q[0])
+    if pa is None:
         return PathCheck(False, checks, path_q[0].copy(), 0)
     for i in range(len(path_q) - 1):
         a, b = path_q[i], path_q[i + 1]
-        if not check(b):
+        pb = check(b)
+        if pb is None:
             return PathCheck(False, checks, b.copy(), i)
-        stack = [(a, np.asarray(tcp_position_m(a)), b, np.asarray(tcp_position_m(b)), 0)]
+        n = max(1, math.ceil(float(np.linalg.norm(pb - pa)) / tcp_step_m))
+        qs = [a + (b - a) * (k / n) for k in range(n + 1)]
+        ps: list[np.ndarray | None] = [pa] + [None] * (n - 1) + [pb]
+        for f in bisection_fractions(n) if n > 1 else ():
+            k = int(round(f * n))
+            ps[k] = check(qs[k])
+            if ps[k] is None:
+                return PathCheck(False, checks, qs[k].copy(), i)
+        stack = [(qs[k], ps[k], qs[k + 1], ps[k + 1], 0) for k in range(n - 1, -1, -1)]
         while stack:
-            qa, pa, qb, pb, depth = stack.pop()
-            if np.linalg.norm(pb - pa) <= tcp_step_m or depth >= max_depth:
+            qa, pa_, qb, pb_, depth = stack.pop()
+            if np.linalg.norm(pb_ - pa_) <= tcp_step_m or depth >= max_depth:
                 continue
             qm = 0.5 * (qa + qb)
-            if not check(qm):
+            pm = check(qm)
+            if pm is None:
                 return PathCheck(False, checks, qm, i)
-            pm = np.asarray(tcp_position_m(qm))
-            stack.append((qm, pm, qb, pb, depth + 1))
-            stack.append((qa, pa, qm, pm, depth + 1))
+            stack.append((qm, pm, qb, pb_, depth + 1))
+            stack.append((qa, pa_, qm, pm, depth + 1))
+        pa = pb
     return PathCheck(True, checks)

@@ -12,8 +12,10 @@ be *inflated* by ``clearance_m``: a state that is valid here keeps every robot p
 What is copied (world frame, from the scene's numbers, never from the bodies' shape data, which
 ``getCollisionShapeData`` truncates at 16 children of a compound):
 
-- the wood: one static capsule per trunk/branch/spur segment (``tree.geometry.arrays()``), radius
-  + clearance;
+- the wood: every trunk/branch/spur segment (``tree.geometry.arrays()``) as a capsule, radius +
+  clearance, in compound bodies of at most :data:`MAX_COMPOUND_CHILDREN` nearby capsules (Bullet keeps
+  only 16 children of a compound; fewer bodies make each check cheaper: pybullet's pass touches every
+  body);
 - leaf clusters, when the scenario makes them collide: the same boxes as the scene (0.8 of the
   ellipsoid's semi-axes) + clearance;
 - the ground plane, raised by the clearance; ground bins as boxes (their outer AABB) + clearance;
@@ -48,6 +50,9 @@ DEFAULT_DISTANCE_RANGE_M = 0.1
 """Bullet reports pairs closer than this with their distance (its contact breaking threshold): the
 checker reads a state's clearance from them and skips that far along a motion (conservative advancement)."""
 
+MAX_COMPOUND_CHILDREN = 16
+"""pybullet's createCollisionShapeArray keeps at most 16 children (the rest silently do not collide)."""
+
 PARKED_FRUIT_M = (0.0, 0.0, -50.0)
 """Where a fruit sphere waits while its fruit is off the stem: far below the (raised) ground."""
 
@@ -67,6 +72,17 @@ def _quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
     axis /= s
     h = float(np.sin(0.5 * angle))
     return (float(axis[0] * h), float(axis[1] * h), float(axis[2] * h), float(np.cos(0.5 * angle)))
+
+
+def _spatial_groups(points: np.ndarray, index: np.ndarray, size: int) -> list[np.ndarray]:
+    """Split ``index`` into groups of at most ``size`` nearby points (median cuts along the widest axis)."""
+    if len(index) <= size:
+        return [index]
+    pts = points[index]
+    axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
+    order = index[np.argsort(pts[:, axis], kind="stable")]
+    half = len(order) // 2
+    return _spatial_groups(points, order[:half], size) + _spatial_groups(points, order[half:], size)
 
 
 class PlanningWorld:
@@ -147,18 +163,20 @@ class PlanningWorld:
 
     @classmethod
     def _wood(cls, client: int, tree: Any, clearance_m: float) -> list[int]:
-        """One static capsule body per wood segment: tight bounding boxes for Bullet's broadphase."""
+        """The wood segments as capsules, grouped by place into compounds of <= 16 (tight bounding boxes)."""
         a, b, r = tree.arrays()
+        mids = 0.5 * (a + b)
+        lengths = np.maximum(np.linalg.norm(b - a, axis=1), 1e-6)
         bodies = []
-        for aa, bb, rr in zip(a, b, r, strict=True):
-            length = float(np.linalg.norm(bb - aa))
-            if length < 1e-9:
-                shape = p.createCollisionShape(p.GEOM_SPHERE, radius=float(rr) + clearance_m, physicsClientId=client)
-                bodies.append(cls._static(client, shape, aa))
-                continue
-            shape = p.createCollisionShape(p.GEOM_CAPSULE, radius=float(rr) + clearance_m, height=length,
-                                           physicsClientId=client)
-            bodies.append(cls._static(client, shape, (aa + bb) / 2, _quat_z_to(bb - aa)))
+        for group in _spatial_groups(mids, np.arange(len(r)), MAX_COMPOUND_CHILDREN):
+            origin = mids[group].mean(axis=0)
+            shape = p.createCollisionShapeArray(
+                shapeTypes=[p.GEOM_CAPSULE] * len(group), radii=(r[group] + clearance_m).tolist(),
+                lengths=lengths[group].tolist(), collisionFramePositions=(mids[group] - origin).tolist(),
+                collisionFrameOrientations=[_quat_z_to(b[i] - a[i]) if lengths[i] > 1e-6 else (0, 0, 0, 1)
+                                            for i in group],
+                physicsClientId=client)
+            bodies.append(cls._static(client, shape, origin))
         return bodies
 
     @classmethod
