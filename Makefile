@@ -22,9 +22,16 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
+# The main job: an apple and a citrus episode, headless, each with its JSON, an overview picture, the
+# annotated camera picture and a video of the arm at work; the summary tables go to the terminal.
 demo: sysdeps $(STAMP)
 	mkdir -p $(OUT)
-	$(BIN)/workcell demo --out $(OUT)
+	for s in apple citrus; do \
+	  $(BIN)/workcell scene $$s --seed 0 --json $(OUT)/$$s-scene.json --image $(OUT)/$$s-scene.png && \
+	  $(BIN)/workcell perceive $$s --seed 0 --json $(OUT)/$$s-perceive.json --image $(OUT)/$$s-perceive.png && \
+	  $(BIN)/workcell run $$s --seed 0 --json $(OUT)/$$s-run.json --video $(OUT)/$$s.mp4 || exit $$?; \
+	done
+	@echo "demo outputs in $(OUT)/: *-run.json, *-scene.png, *-perceive.png, *.mp4"
 
 lint: $(STAMP)
 	$(BIN)/ruff check .

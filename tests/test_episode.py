@@ -1,0 +1,125 @@
+"""Pick-and-place episodes end to end, through the CLI as users run them: real physics, rendering,
+perception, strategy and OMPL planning, no mocks."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from conftest import REPO, run_cli
+
+SMALL = REPO / "tests" / "scenarios" / "apple_small.toml"
+WALL_CLOCK_FIELDS = {"wall_time_s", "stage_time_s", "wall_time_s_per_pick_median", "realtime_factor"}
+CONTRACT_FRUIT_FIELDS = {
+    "id", "species", "true_diameter_m", "estimated_diameter_m", "configuration", "attempts", "outcome",
+    "grade_true", "grade_assigned", "max_contact_force_n", "max_contact_pressure_pa", "cycle_time_s",
+}
+OUTCOMES = {"picked", "dropped", "damaged", "missed", "unreachable", "not_detected"}
+
+
+def _without_wall_clock(value):
+    if isinstance(value, dict):
+        return {k: _without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_FIELDS}
+    if isinstance(value, list):
+        return [_without_wall_clock(v) for v in value]
+    return value
+
+
+def _run(tmp_path: Path, scenario: Path | str, seed: int, name: str, *extra: str) -> dict:
+    out = tmp_path / f"{name}.json"
+    proc = run_cli("run", str(scenario), "--seed", str(seed), "--json", str(out), *extra, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def small_run(tmp_path_factory):
+    return _run(tmp_path_factory.mktemp("run"), SMALL, 1, "first")
+
+
+def test_episode_json_contract_and_picks(small_run):
+    (episode,) = small_run["episodes"]
+    assert {"seed", "sim_time_s", "wall_time_s", "fruits"} <= set(episode)
+    summary = small_run["summary"]
+    for key in ("fruits", "picked", "success_rate", "cycle_time_s_median", "wall_time_s_per_pick_median",
+                "realtime_factor"):
+        assert key in summary
+    assert summary["fruits"] == len(episode["fruits"]) == 5
+    for fruit in episode["fruits"]:
+        assert CONTRACT_FRUIT_FIELDS <= set(fruit), fruit
+        assert fruit["outcome"] in OUTCOMES
+    # the robot works: most fruit end in a bin, sorted by size, without bruising
+    assert summary["picked"] >= 4, [(f["id"], f["outcome"], f["failures"]) for f in episode["fruits"]]
+    for fruit in episode["fruits"]:
+        if fruit["outcome"] == "picked":
+            assert fruit["bin_landed"] == fruit["grade_assigned"]
+            assert fruit["max_contact_pressure_pa"] < 1.0e5
+            assert abs(fruit["estimated_diameter_m"] - fruit["true_diameter_m"]) < 0.003
+            assert fruit["cycle_time_s"] < 30.0  # generous: the median is measured in benchmarks
+
+
+def test_same_seed_gives_identical_json_apart_from_wall_clock(small_run, tmp_path):
+    again = _run(tmp_path, SMALL, 1, "again")
+    assert _without_wall_clock(again) == _without_wall_clock(small_run)
+
+
+def _variant(tmp_path: Path, name: str, replacements: dict[str, str]) -> Path:
+    text = SMALL.read_text()
+    for old, new in replacements.items():
+        assert old in text, old
+        text = text.replace(old, new)
+    path = tmp_path / f"{name}.toml"
+    path.write_text(text)
+    return path
+
+
+def test_planner_timeouts_are_recorded_and_the_run_goes_on(tmp_path):
+    scenario = _variant(tmp_path, "no_time", {"time_limit_s = 1.0": "time_limit_s = 0.0001"})
+    doc = _run(tmp_path, scenario, 2, "timeouts")
+    fruits = doc["episodes"][0]["fruits"]
+    assert len(fruits) == 5
+    assert all(f["outcome"] in OUTCOMES for f in fruits)
+    assert doc["summary"]["picked"] < 5  # a planner that never has time cannot pick everything
+    assert any("plan:" in failure for f in fruits for failure in f["failures"])
+
+
+def test_fruit_out_of_reach_is_unreachable_not_an_exception(tmp_path):
+    # the platform parked 1.5 m back from its working section: nothing is within the arm's reach
+    scenario = _variant(tmp_path, "far", {"[platform]\nposition_m = [0.0, 0.0, 0.0]":
+                                          "[platform]\nposition_m = [-1.5, 0.0, 0.0]"})
+    doc = _run(tmp_path, scenario, 2, "far")
+    fruits = doc["episodes"][0]["fruits"]
+    assert fruits and all(f["outcome"] in ("unreachable", "not_detected", "missed") for f in fruits)
+    assert sum(f["outcome"] == "unreachable" for f in fruits) >= 3
+
+
+def test_missing_scenario_file_is_one_line_exit_2(tmp_path):
+    out = tmp_path / "never.json"
+    proc = run_cli("run", str(tmp_path / "nope.toml"), "--json", str(out))
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "nope.toml" in proc.stderr
+    assert not out.exists()
+
+
+def test_gui_without_display_says_so_and_runs_headless(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    scenario = _variant(tmp_path, "one", {"fruit_count = 5 ": "fruit_count = 1 "})
+    out = tmp_path / "gui.json"
+    proc = run_cli("run", str(scenario), "--gui", "--json", str(out), timeout=900)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "no display" in proc.stderr
+    assert json.loads(out.read_text())["summary"]["fruits"] == 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["apple", "citrus"])
+def test_ci_episode_of_each_shipped_scenario(scenario, tmp_path):
+    """A whole headless episode per shipped scenario (the issue asks for <= 3 min on 2 cores; the
+    timeout here is generous, the measured time is in the closing notes and benchmarks)."""
+    doc = _run(tmp_path, scenario, 0, scenario)
+    summary = doc["summary"]
+    assert summary["fruits"] >= 20
+    assert summary["success_rate_reachable"] >= 0.6, summary
+    assert summary["damage_rate"] <= 0.1, summary
