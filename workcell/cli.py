@@ -216,6 +216,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
     )
     with _c_stdout_to_stderr():
+        if args.command != "strategy":
+            _quiet_import("pybullet")
         try:
             module = importlib.import_module(f"workcell.commands.{_MODULES[args.command]}")
             return int(module.run(args) or 0)
@@ -229,24 +231,55 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 @contextlib.contextmanager
 def _c_stdout_to_stderr():
-    """Native libraries (the EGL renderer plugin, OMPL) print on the C-level stdout. Standard output
-    belongs to ``--json -``: point file descriptor 1 at stderr and give Python's ``sys.stdout`` a
-    private duplicate of the real standard output for the command's lifetime."""
+    """Native libraries print banners on the C-level stdout (pybullet's build time, the EGL renderer
+    plugin's GL strings). Standard output belongs to ``--json -`` and standard error to one-line
+    messages: point file descriptor 1 at /dev/null and give Python's ``sys.stdout`` a private
+    duplicate of the real standard output for the command's lifetime."""
     sys.stdout.flush()
     saved_fd = os.dup(1)
     saved_stdout = sys.stdout
+    devnull = os.open(os.devnull, os.O_WRONLY)
     try:
-        os.dup2(2, 1)
+        os.dup2(devnull, 1)
+        os.close(devnull)
         sys.stdout = os.fdopen(os.dup(saved_fd), "w", closefd=True)
         yield
     finally:
         try:
             sys.stdout.flush()
             sys.stdout.close()
+            _flush_c_stdio()  # banners still in C's stdout buffer go to /dev/null, not out at exit
         finally:
             sys.stdout = saved_stdout
             os.dup2(saved_fd, 1)
             os.close(saved_fd)
+
+
+def _quiet_import(name: str) -> None:
+    """Import a module whose native code prints a banner on stderr at load (pybullet: its build time),
+    so that a bad-input error stays the one line on standard error."""
+    if name in sys.modules:
+        return
+    sys.stderr.flush()
+    saved_fd = os.dup(2)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 2)
+        importlib.import_module(name)
+    finally:
+        _flush_c_stdio()
+        os.dup2(saved_fd, 2)
+        os.close(saved_fd)
+        os.close(devnull)
+
+
+def _flush_c_stdio() -> None:
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
 
 
 if __name__ == "__main__":
