@@ -1,8 +1,6 @@
 """The grasp lab's must-show cases (issue 2), run through real pybullet physics.
 
-Each trial runs once (cached per request) and several tests read its result. A case the hand does not
-meet yet is marked xfail with the measured shortfall, so it is visible and turns into an xpass the day
-it works.
+Each trial runs once (cached per request) and several tests read its result.
 """
 
 from __future__ import annotations
@@ -58,14 +56,23 @@ def test_pinch_3_holds_a_golf_ball_sized_sphere_with_distal_phalanges_only():
     assert all(phalanges == ["distal"] for phalanges in touching.values()), touching
 
 
-@pytest.mark.xfail(reason="pinch 5 holds the 3 g 10 x 20 mm cylinder (slip ~14 mm < 20 mm) but it rolls down the "
-                          "tilted pads onto the thumb's middle phalanx", strict=False)
 def test_pinch_5_holds_a_pill_with_distal_phalanges_only():
     result = trial(PINCH_5)
     assert result.held, result.to_json()
     touching = result.phalanges_touching()
     assert touching[1] == ["distal"] and touching[3] == ["distal"] and touching[2] == [], touching
     assert result.slip_m < 0.005
+
+
+def test_pinch_linkage_keeps_the_distal_pads_parallel_to_the_approach():
+    """Middle locked straight, distal bent back by the proximal's angle: the pads face each other, so the
+    squeeze does not push the pill toward the palm (straight fingers lean in ~21 deg for 10 mm)."""
+    result = trial(PINCH_5)
+    for finger in (1, 3):
+        q1, q2, q3 = result.finger_q_rad[finger]
+        assert q1 > 0.3, q1  # the proximal closed well past the ~21 deg a straight finger needs
+        assert q3 < -0.3, q3  # the distal bent back below straight
+        assert abs(q1 + q2 + q3) < 0.05, (q1, q2, q3)  # tip pad within 3 deg of the approach axis
 
 
 def test_pull_hooks_a_20_mm_bar_against_10_n():

@@ -102,7 +102,10 @@ PHALANX_WIDTH_M = 0.018
 FINGER_DENSITY_KG_M3 = 1800.0  # aluminium shell, rubber pad, hollow core
 POSITION_1_SPREAD_RAD = math.radians(22.0)
 SPREAD_RANGE_RAD = (math.radians(-22.0), math.radians(133.0))  # finger 1; finger 2 is the mirror
-FINGER_JOINT_LIMITS_RAD = ((-0.35, 1.75), (0.0, 1.75), (0.0, 1.40))
+# The distal joint may bend back past straight (0) by 31.5 deg: the pinch linkage holds the distal pad
+# parallel to the approach axis (q3 = -q1), down to fingertips touching at q1 ~ 29.6 deg. In the other
+# modes the hand keeps the distal on a straight stop at 0 (``workcell.hand``).
+FINGER_JOINT_LIMITS_RAD = ((-0.35, 1.75), (0.0, 1.75), (-0.55, 1.40))
 FINGER_JOINT_EFFORT_NM = (4.0, 3.0, 2.0)
 FINGER_JOINT_VELOCITY_RAD_S = 4.0
 SPREAD_EFFORT_NM = 3.0

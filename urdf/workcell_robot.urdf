@@ -1054,7 +1054,7 @@
     <child link="finger_1_link_3"/>
     <origin xyz="0 0 0.04" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="2" velocity="4" lower="0" upper="1.4"/>
+    <limit effort="2" velocity="4" lower="-0.55" upper="1.4"/>
     <dynamics damping="0.002" friction="0"/>
   </joint>
   <joint name="finger_2_spread_joint" type="revolute">
@@ -1086,7 +1086,7 @@
     <child link="finger_2_link_3"/>
     <origin xyz="0 0 0.04" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="2" velocity="4" lower="0" upper="1.4"/>
+    <limit effort="2" velocity="4" lower="-0.55" upper="1.4"/>
     <dynamics damping="0.002" friction="0"/>
   </joint>
   <joint name="finger_3_base_joint" type="fixed">
@@ -1115,7 +1115,7 @@
     <child link="finger_3_link_3"/>
     <origin xyz="0 0 0.04" rpy="0 0 0"/>
     <axis xyz="0 1 0"/>
-    <limit effort="2" velocity="4" lower="0" upper="1.4"/>
+    <limit effort="2" velocity="4" lower="-0.55" upper="1.4"/>
     <dynamics damping="0.002" friction="0"/>
   </joint>
   <material name="platform_green">

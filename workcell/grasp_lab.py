@@ -156,16 +156,15 @@ def _extents_m(shape: str, size_m: Sequence[float]) -> tuple[float, float]:
 
 
 def _pinch_depth_m(half_width_m: float) -> float:
-    """Palm-frame depth where straight fingers' distal pads meet an object of this half-width."""
-    lever = sum(PHALANX_LENGTH_M) - 0.010  # the pad centre, 10 mm from the tip
+    """Palm-frame depth where the pinch fingers' distal pads meet an object of this half-width.
+
+    In pinch the middle joint is straight and the linkage holds the distal parallel to the approach
+    axis, so the distal pad's inner face lies at ``TRACK - (l1 + l2) sin(q1) - t/2`` from the palm axis;
+    the object goes at the pad's middle, where that face touches it."""
+    reach_m = PHALANX_LENGTH_M[0] + PHALANX_LENGTH_M[1]
     half_t = PHALANX_THICKNESS_M / 2
-    lo, hi = 0.0, math.pi / 2
-    for _ in range(60):  # bisection on the proximal angle: the pad's radial position falls with it
-        mid = 0.5 * (lo + hi)
-        radial = TRACK_RADIUS_M - lever * math.sin(mid) - half_t * math.cos(mid)
-        lo, hi = (mid, hi) if radial > half_width_m else (lo, mid)
-    theta = 0.5 * (lo + hi)
-    return KNUCKLE_SIZE_M[2] + lever * math.cos(theta) - half_t * math.sin(theta)
+    sin_q1 = float(np.clip((TRACK_RADIUS_M - half_t - half_width_m) / reach_m, 0.0, 1.0))
+    return KNUCKLE_SIZE_M[2] + reach_m * math.sqrt(1.0 - sin_q1**2) + PHALANX_LENGTH_M[2] / 2
 
 
 def object_position_in_palm_m(configuration: int, shape: str, size_m: Sequence[float]) -> np.ndarray:

@@ -11,9 +11,15 @@ The motor winds the tendon at a set speed under a speed loop whose output, the t
 only the little tension that bends the proximal joint against its spring, which is below the middle
 and distal preloads, so a free finger closes proximal first; when the proximal phalanx is stopped by
 the object the tendon stalls, the tension rises, and the middle and distal joints close until they
-touch too (self-adaptive enveloping). With everything stopped the tension reaches the cap: the grip. In a pinch configuration the tendon is
-routed past the middle and distal pulleys (r = 0, like Robotiq's pinch mode), so the springs hold those
-joints on their straight limits and the fingertips meet the object as rigid levers.
+touch too (self-adaptive enveloping). With everything stopped the tension reaches the cap: the grip.
+
+In a pinch configuration the tendon is routed past the middle and distal pulleys (r = 0, like Robotiq's
+pinch mode): the middle joint stays locked straight and a parallel linkage (a pybullet JOINT_GEAR
+constraint, ``q3 = -q1``) bends the distal joint back as the proximal closes, so the distal pads stay
+parallel to the approach axis and face each other. Without it, straight fingers reaching a 10 mm object
+lean in ~21 deg, and the squeeze pushes the object down the tilted pads toward the palm. The distal's
+URDF range therefore reaches below straight (-31.5 deg); outside pinch the hand keeps a straight stop at
+0 on the middle and distal joints (the "free" lower limit), as on a finger without the linkage.
 
 Nothing here is kinematic: every joint torque is applied through pybullet's joint motors, the motor of
 each joint being a velocity motor whose force cap is ``|tau_j|`` and whose target speed is the finger's
@@ -132,13 +138,15 @@ STOP_BAND_RAD = math.radians(0.5)
 JOINT_ARMATURE_KG_M2 = 1e-4
 HOLD_BACKLASH_RAD = math.radians(0.3)  # a held joint may give this much before its lock bears
 RATCHET_STEP_RAD = math.radians(0.1)
-PINCH_STOP_RAD = math.radians(1.5)  # the pinch stops sit this far inside the straight joint limits  # the lock follows a closing joint in steps this fine
+PINCH_STOP_RAD = math.radians(1.5)  # the middle's pinch stop sits this far inside its straight limit
+STRAIGHT_RAD = 0.0  # the middle and distal joints' straight stop outside the pinch linkage
+LINKAGE_ERP = 0.8  # the pinch linkage's position-error correction per step (it drifts without one)
 
 
 class _FingerDrive:
     """The state of one finger's actuator between physics steps."""
 
-    __slots__ = ("arms", "tension_n", "tension_cap_n", "closing", "held_q_rad")
+    __slots__ = ("arms", "tension_n", "tension_cap_n", "closing", "held_q_rad", "linkage")
 
     def __init__(self) -> None:
         self.arms = (0.0, 0.0, 0.0)
@@ -147,11 +155,14 @@ class _FingerDrive:
         self.closing = False
         self.held_q_rad: list[float | None] = [None, None, None]
         """Per joint: the angle it may not open beyond (the self-locking drive), or None while free."""
+        self.linkage: int | None = None
+        """The pinch linkage's gear constraint (proximal -> distal) while it is engaged, else None."""
 
     def release(self) -> None:
         self.closing = False
         self.tension_n = 0.0
         self.held_q_rad = [None, None, None]
+        self.linkage = None
 
 
 class Hand:
@@ -174,7 +185,13 @@ class Hand:
         infos = {j: p.getJointInfo(body_id, j, physicsClientId=client) for j in
                  (*self.finger_joint_indices, *self._spread.values())}
         self.lower_rad = {j: infos[j][8] for j in infos}
+        """The URDF's lower limits (the distal's reaches below straight for the pinch linkage)."""
         self.upper_rad = {j: infos[j][9] for j in infos}
+        self._free_lower_rad = {j: self.lower_rad[j] for j in infos}
+        """The lower stops outside the pinch linkage: straight for the middle and distal joints."""
+        for f in FINGERS:
+            for j in self._joints[f][1:]:
+                self._free_lower_rad[j] = max(self.lower_rad[j], STRAIGHT_RAD)
         self._stop_torque_nm = {j: infos[j][10] for j in infos}  # the joint's rated torque (URDF effort)
         # the spread joints' zero is finger position 1 (+-22 deg), as the generator wrote it
         self._spread_zero_rad = {1: POSITION_1_SPREAD_RAD, 2: -POSITION_1_SPREAD_RAD}
@@ -188,7 +205,7 @@ class Hand:
         for j in self.finger_joint_indices:  # switch pybullet's default joint motors off
             p.setJointMotorControl2(body_id, j, p.VELOCITY_CONTROL, force=0.0, physicsClientId=client)
             # the mechanical stops: pybullet's joint-limit constraint, as strong as the joint is rated
-            p.changeDynamics(body_id, j, jointLowerLimit=self.lower_rad[j], jointUpperLimit=self.upper_rad[j],
+            p.changeDynamics(body_id, j, jointLowerLimit=self._free_lower_rad[j], jointUpperLimit=self.upper_rad[j],
                              jointLimitForce=self._stop_torque_nm[j], physicsClientId=client)
             # reflected drive inertia ("armature", as MuJoCo calls it): the tendon, pulleys and the motor
             # rotor seen at the joint; without it the 15-40 g phalanges ring in the solver at 240 Hz
@@ -283,9 +300,10 @@ class Hand:
             drive.closing = f in spec.active_fingers
             drive.arms = arms
             drive.tension_cap_n = tension_cap if drive.closing else 0.0
-            if drive.closing and spec.mode == PINCH:  # the pinch stops: middle and distal straight, locked
-                for k in (1, 2):  # a hair inside the URDF limit, so the tip load cannot push them past it
-                    self._hold(drive, k, self._joints[f][k], self.lower_rad[self._joints[f][k]] + PINCH_STOP_RAD)
+            if drive.closing and spec.mode == PINCH:
+                middle = self._joints[f][1]  # locked straight, a hair inside the limit against the tip load
+                self._hold(drive, 1, middle, self._free_lower_rad[middle] + PINCH_STOP_RAD)
+                self._engage_linkage(f, drive)
             if drive.closing and spec.mode == PULL:  # the hook: the proximal stays where the preshape put it
                 self._hold(drive, 0, self._joints[f][0], self._q(self._joints[f][0]) - HOLD_BACKLASH_RAD)
         active = [j for f in spec.active_fingers for j in self._joints[f]]
@@ -303,7 +321,7 @@ class Hand:
         for f in spec.active_fingers:
             drive = self._drives[f]
             for k, j in enumerate(self._joints[f]):
-                if drive.held_q_rad[k] is None:
+                if drive.held_q_rad[k] is None and not (k == 2 and drive.linkage is not None):
                     self._hold(drive, k, j, self._q(j) - HOLD_BACKLASH_RAD)
         return GraspState(
             configuration=spec.number,
@@ -355,11 +373,14 @@ class Hand:
                    if pt[8] < 0.0)
 
     def joint_limit_violation_rad(self) -> float:
-        """How far the worst finger or spread joint is beyond its limit (0 when all are inside)."""
+        """How far the worst finger or spread joint is beyond its limit (0 when all are inside): the
+        URDF's limits, and the straight stops of the middle and distal joints outside the pinch linkage."""
+        linked = {self._joints[f][2] for f, drive in self._drives.items() if drive.linkage is not None}
         worst = 0.0
         for j in self.lower_rad:
             q = self._q(j)
-            worst = max(worst, self.lower_rad[j] - q, q - self.upper_rad[j])
+            lower = self.lower_rad[j] if j in linked else self._free_lower_rad[j]
+            worst = max(worst, lower - q, q - self.upper_rad[j])
         return worst
 
     # --- the actuator, every physics step -----------------------------------------------------------------
@@ -389,7 +410,7 @@ class Hand:
 
     def _hold(self, drive: _FingerDrive, k: int, joint: int, angle_rad: float) -> float:
         """Lock joint ``k`` against opening below ``angle_rad``: its lower limit moves there."""
-        held = float(np.clip(angle_rad, self.lower_rad[joint], self.upper_rad[joint] - STOP_BAND_RAD))
+        held = float(np.clip(angle_rad, self._free_lower_rad[joint], self.upper_rad[joint] - STOP_BAND_RAD))
         drive.held_q_rad[k] = held
         self._set_lower_limit(joint, held)
         return held
@@ -405,12 +426,28 @@ class Hand:
         p.changeDynamics(self.body_id, joint, jointLowerLimit=lower_rad, jointUpperLimit=self.upper_rad[joint],
                          jointLimitForce=self._stop_torque_nm[joint], physicsClientId=self.client)
 
+    def _engage_linkage(self, finger: int, drive: _FingerDrive) -> None:
+        """Couple the distal joint to the proximal, ``q3 = -q1``: the distal pad stays parallel to the
+        approach axis while the proximal closes (the middle being locked straight). The distal gets its
+        full URDF range for it; the linkage is as strong as the distal joint is rated."""
+        proximal, _, distal = self._joints[finger]
+        self._set_lower_limit(distal, self.lower_rad[distal])
+        gear = p.createConstraint(self.body_id, proximal, self.body_id, distal, p.JOINT_GEAR, (0.0, 1.0, 0.0),
+                                  (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), physicsClientId=self.client)
+        p.changeConstraint(gear, gearRatio=1.0, erp=LINKAGE_ERP, maxForce=self._stop_torque_nm[distal],
+                           physicsClientId=self.client)
+        drive.linkage = gear
+
     def _release(self) -> None:
-        """Tendons slack, every self-locking hold let go (the URDF's lower limits back)."""
+        """Tendons slack, every self-locking hold and pinch linkage let go (the free lower stops back)."""
         for f, drive in self._drives.items():
             for k, held in enumerate(drive.held_q_rad):
                 if held is not None:
-                    self._set_lower_limit(self._joints[f][k], self.lower_rad[self._joints[f][k]])
+                    self._set_lower_limit(self._joints[f][k], self._free_lower_rad[self._joints[f][k]])
+            if drive.linkage is not None:
+                p.removeConstraint(drive.linkage, physicsClientId=self.client)
+                distal = self._joints[f][2]
+                self._set_lower_limit(distal, self._free_lower_rad[distal])
             drive.release()
 
     def _actuate(self, sim: Simulation) -> None:
@@ -428,15 +465,19 @@ class Hand:
             velocities, forces = [], []
             for k, (j, state) in enumerate(zip(joints, states, strict=True)):
                 q = state[0]
+                if k == 2 and drive.linkage is not None:  # the linkage drives the distal, not its spring
+                    velocities.append(0.0)
+                    forces.append(0.0)
+                    continue
                 tau = (drive.arms[k] * drive.tension_n - model.preload_nm[k]
-                       - model.spring_nm_per_rad[k] * (q - self.lower_rad[j]))
+                       - model.spring_nm_per_rad[k] * (q - self._free_lower_rad[j]))
                 held = drive.held_q_rad[k]
                 if held is not None:
                     held = self._ratchet(drive, k, j, q)
                 # Toward a stop the speed target falls to zero at the stop (pybullet's joint-limit
                 # constraint, rated-torque strong, does the holding). A held joint's lower stop is its
                 # held angle: the self-locking drive is a lower limit that ratchets closed with the finger.
-                lower = self.lower_rad[j] if held is None else held
+                lower = self._free_lower_rad[j] if held is None else held
                 if tau > 0:
                     stop, gap = self.upper_rad[j], self.upper_rad[j] - q
                 else:
