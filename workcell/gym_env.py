@@ -179,3 +179,6 @@ class FruitPickEnv(_EnvBase):
     def close(self) -> None:
         self._close_episode()
         super().close()
+
+
+register()  # importing this module (as gymnasium.make("workcell.gym_env:...") does) registers the env
