@@ -133,9 +133,10 @@ def _check_bounds(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> tuple[
 DEFAULT_RANGE_M = 0.15
 """RRT-family extension length in the lever-arm metric (m of robot-point travel) when ``motion_step_m`` is set."""
 
-DEFAULT_MAX_ITERATIONS = 4000
-"""The planner's deterministic budget (iterations). Sized on the shipped reach queries: the solved ones
-need a median of ~15 and at most a few hundred; the budget is what a 1 s time limit buys on a quiet core."""
+DEFAULT_MAX_ITERATIONS = 1000
+"""The planner's deterministic budget (iterations). Sized on the shipped reach queries: RRTConnect solves
+them in a median of ~30 iterations and at most a few hundred; a hopeless query then costs ~1,000 x ~12
+checks (a few seconds), well inside the wall-clock safety net."""
 
 WALL_CLOCK_SAFETY_FACTOR = 10.0
 """With an iteration budget, the wall clock stops a call only after this many times ``time_limit_s``."""

@@ -165,3 +165,62 @@ def test_same_seed_same_path(name):
     assert np.array_equal(a.path_q, b.path_q), f"{name}: same seed gave different paths"
     assert a.validity_checks == b.validity_checks
     assert not np.array_equal(a.path_q, c.path_q), f"{name}: different seeds gave the same path"
+
+
+def _slowed(is_valid, delay_s: float):
+    """The same validity function on a 'loaded machine': every check takes ``delay_s`` longer."""
+
+    def slow(q):
+        end = time.perf_counter() + delay_s
+        while time.perf_counter() < end:
+            pass
+        return is_valid(q)
+
+    return slow
+
+
+def _slot_query(is_valid=None):
+    """Through the one hole of a 3-D slab, with the default (counted) budgets."""
+    world = cube_with_slot()
+    return plan([0.2, 0.2, 0.2], [0.8, 0.2, 0.2], is_valid or world.is_valid, world.lower, world.upper, seed=4,
+                resolution=0.01, time_limit_s=5.0)
+
+
+def test_default_budgets_do_not_depend_on_machine_load():
+    """Iteration and shortcut budgets: a checker many times slower gives the same path bit for bit."""
+    fast = _slot_query()
+    slow = _slot_query(_slowed(cube_with_slot().is_valid, 1e-4))
+    assert fast.ok and slow.ok, (fast.reason, slow.reason)
+    assert slow.planning_time_s >= slow.validity_checks * 1e-4  # it really was slower
+    assert fast.iterations > 0 and fast.simplify_checks > 0
+    assert np.array_equal(fast.path_q, slow.path_q)
+    assert (fast.validity_checks, fast.iterations) == (slow.validity_checks, slow.iterations)
+
+
+def test_no_solution_stops_on_the_iteration_budget():
+    world = wall_with_gap(gap=False)
+    args = ([0.1, 0.1], [0.9, 0.1], world.is_valid, world.lower, world.upper)
+    a = plan(*args, max_iterations=200, time_limit_s=5.0, resolution=0.01, seed=2)
+    b = plan(*args[:2], _slowed(world.is_valid, 2e-5), *args[3:], max_iterations=200, time_limit_s=5.0,
+             resolution=0.01, seed=2)
+    assert a.failure is PlanFailure.TIMEOUT and b.failure is PlanFailure.TIMEOUT
+    assert "200 iterations" in a.reason
+    assert a.iterations == b.iterations == 201  # OMPL asks once more: the call that says stop
+    assert a.validity_checks == b.validity_checks
+
+
+def test_same_seed_same_path_in_another_process():
+    import subprocess
+    import sys
+
+    script = ("import sys; sys.path.insert(0, 'tests'); import hashlib; "
+              "from test_planning_core import _slot_query; r = _slot_query(); "
+              "print(hashlib.sha256(r.path_q.tobytes()).hexdigest(), r.validity_checks)")
+    import hashlib
+
+    here = _slot_query()
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    digest, checks = done.stdout.split()
+    assert digest == hashlib.sha256(here.path_q.tobytes()).hexdigest()
+    assert int(checks) == here.validity_checks

@@ -44,6 +44,16 @@ class ReachQuery:
     pregrasp_position_m: np.ndarray
 
 
+def iteration_budget(planner: str) -> int | None:
+    """The deterministic iteration budget for planners that stop at their first solution (RRTConnect, RRT);
+    None (stop on the time limit) for the others: anytime planners would use a whole budget, KPIECE1 and
+    PRM need far more checks per iteration, and PRM cannot stop on a count at all (its second thread)."""
+    from planning.ompl_planner import DEFAULT_MAX_ITERATIONS, PLANNERS
+
+    info = PLANNERS[planner]
+    return DEFAULT_MAX_ITERATIONS if planner in ("RRTConnect", "RRT") and not info.threaded else None
+
+
 def generate_queries(scene, checker, count: int, rng: np.random.Generator, max_attempts_factor: int = 6):
     """Up to ``count`` reach queries to fruit with a verified IK goal; (queries, fruit tried)."""
     from planning.ik import solve_ik
@@ -110,11 +120,12 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
                 per = []
                 bench_runs = PlannerRuns(name=name.replace("*", "star"), settings={
                     "motion_step_m": repr(motion_step_m), "clearance_m": repr(checker.clearance_m), "window_rad": repr(WINDOW_RAD),
-                    "time_limit_s": repr(time_limit_s), "simplify": "fast"})
+                    "time_limit_s": repr(time_limit_s), "simplify": "fast",
+                    "max_iterations": repr(iteration_budget(name))})
                 for q in query_list:
                     r = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, planner=name,
-                             time_limit_s=time_limit_s, simplify=True, seed=seed * 100003 + q.index,
-                             **options)
+                             time_limit_s=time_limit_s, max_iterations=iteration_budget(name), simplify=True,
+                             seed=seed * 100003 + q.index, **options)
                     # plan() re-checked the path (5 mm TCP steps, no margin); an independent count here
                     verified, verify_checks = False, 0
                     if r.ok:

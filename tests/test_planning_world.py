@@ -1,0 +1,234 @@
+"""The planning world (a second DIRECT client with static, inflated copies) on the shipped apple scene.
+
+What it must do: leave the simulated world untouched; copy *all* the wood (the simulated trees keep
+only the first 16 capsules of each compound: tested here, so the day that changes is visible); be at
+least as strict as the simulated world; keep valid states ``clearance_m`` from the obstacles; follow
+fruit that sway or are picked; and let the checker keep speaking in simulated body ids.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from planning import CollisionChecker, plan
+from planning.pybullet_checker import MAX_MOTION_STEP_M, TargetAllowance
+from workcell.planning_world import PARKED_FRUIT_M, PlanningWorld
+from workcell.robot import disabled_collision_pairs
+from workcell.scenario import load_scenario
+from workcell.scene import build
+from workcell.sim import connect
+
+
+@pytest.fixture(scope="module")
+def apple():
+    client = connect()
+    scene = build(client, load_scenario("apple"), np.random.default_rng(0), seed=0)
+    pairs = disabled_collision_pairs(scene.robot.spec.srdf_path)
+    obstacles = tuple(scene.obstacle_body_ids()) + tuple(scene.fruit_body_ids())
+    yield client, scene, pairs, obstacles
+    p.disconnect(physicsClientId=client)
+
+
+def _near_ready(scene, checker: CollisionChecker, rng: np.random.Generator, n: int) -> np.ndarray:
+    ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
+    return np.clip(ready + rng.normal(0.0, 0.4, size=(n, len(ready))), checker.lower, checker.upper)
+
+
+def _snapshot(client: int):
+    out = []
+    for i in range(p.getNumBodies(physicsClientId=client)):
+        b = p.getBodyUniqueId(i, physicsClientId=client)
+        out.append(p.getBasePositionAndOrientation(b, physicsClientId=client))
+        out.extend(p.getJointState(b, j, physicsClientId=client)[:2]
+                   for j in range(p.getNumJoints(b, physicsClientId=client)))
+    return out
+
+
+def test_the_simulated_world_is_left_untouched(apple):
+    client, scene, pairs, obstacles = apple
+    before = _snapshot(client), p.getNumBodies(physicsClientId=client)
+    with PlanningWorld.from_scene(scene, 0.01) as world:
+        checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        rng = np.random.default_rng(3)
+        for q in _near_ready(scene, checker, rng, 100):
+            checker.is_valid(q)
+        checker.attach_sphere(0.04, (0.0, 0.0, 0.05))
+        checker.is_valid(scene.robot.spec.keyframes["ready"])
+        checker.close()
+    assert (_snapshot(client), p.getNumBodies(physicsClientId=client)) == before
+
+
+def test_every_wood_segment_is_copied(apple):
+    """A ray across the middle of every wood capsule hits the copy (the simulated compound keeps 16)."""
+    client, scene, _, _ = apple
+    with PlanningWorld.from_scene(scene, 0.0) as world:
+        for tree in scene.trees:
+            a, b, r = tree.geometry.arrays()
+            hits_world = hits_sim = 0
+            for aa, bb in zip(a, b, strict=True):
+                mid, axis = 0.5 * (aa + bb), (bb - aa) / np.linalg.norm(bb - aa)
+                across = np.cross(axis, [0.0, 0.0, 1.0])
+                across = across / np.linalg.norm(across) if np.linalg.norm(across) > 1e-6 else np.array([1.0, 0, 0])
+                ray = ((mid + 0.3 * across).tolist(), (mid - 0.3 * across).tolist())
+                hit = p.rayTest(*ray, physicsClientId=world.client)[0][0]
+                hits_world += world.sim_body_of.get(hit) == tree.wood_body_id
+                hits_sim += p.rayTest(*ray, physicsClientId=client)[0][0] == tree.wood_body_id
+            assert hits_world == len(r), tree.name
+            assert hits_sim <= len(r)  # the simulated tree may miss capsules beyond 16 (reported to the lead)
+
+
+def test_at_least_as_strict_as_the_simulated_world(apple):
+    """Every state in collision in the simulated world is in collision in the planning world."""
+    client, scene, pairs, obstacles = apple
+    rng = np.random.default_rng(7)
+    with PlanningWorld.from_scene(scene, 0.0) as world:
+        in_world = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        in_sim = CollisionChecker(client, scene.robot, obstacles, pairs)
+        states = _near_ready(scene, in_sim, rng, 300)
+        with in_sim.session():
+            sim_valid = np.array([in_sim.is_valid(q) for q in states])
+        world_valid = np.array([in_world.is_valid(q) for q in states])
+        in_sim.close()
+        in_world.close()
+    assert 0 < sim_valid.sum() < len(states)  # the sample has both kinds
+    assert not np.any(world_valid & ~sim_valid)
+
+
+def test_valid_states_keep_the_clearance(apple):
+    """With obstacles inflated by 2 cm, a valid state's moving links are >= 2 cm from the exact copies."""
+    client, scene, pairs, obstacles = apple
+    clearance = 0.02
+    rng = np.random.default_rng(11)
+    with PlanningWorld.from_scene(scene, clearance) as inflated, PlanningWorld.from_scene(scene, 0.0) as exact:
+        checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated)
+        probe = CollisionChecker(client, scene.robot, obstacles, pairs, world=exact)
+        fixed = {link for link in probe._link_names if probe._rigid_root(link) == -1}
+        tested = 0
+        for q in _near_ready(scene, checker, rng, 200):
+            if not checker.is_valid(q):
+                continue
+            probe.set_twin_q(q)
+            nearest = min((c[8] for body in exact.sim_body_of
+                           for c in p.getClosestPoints(exact.twin_id, body, 0.05, physicsClientId=exact.client)
+                           if c[3] not in fixed), default=0.05)
+            assert nearest >= clearance - 2e-3, (q, nearest)
+            tested += 1
+            if tested == 25:
+                break
+        assert tested >= 10
+        assert checker.default_motion_step_m() == pytest.approx(min(MAX_MOTION_STEP_M, 2 * clearance))
+
+
+def test_fruit_follow_the_simulation_and_keep_their_ids(apple):
+    """A fruit that moved is where the sim has it; the checker speaks simulated ids (allowed, target)."""
+    client, scene, pairs, obstacles = apple
+    fruit = scene.fruits[0]
+    home, orn = p.getBasePositionAndOrientation(fruit.body_id, physicsClientId=client)
+    with PlanningWorld.from_scene(scene, 0.0) as world:
+        probe = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
+        assert probe.is_valid(ready)
+        palm = np.array(p.getLinkState(world.twin_id, probe._link_index["palm"], computeForwardKinematics=True,
+                                       physicsClientId=world.client)[4])
+        tcp, _ = probe.tcp_pose(ready)
+        try:
+            # the fruit swings onto the palm: a fresh checker sees it there
+            p.resetBasePositionAndOrientation(fruit.body_id, palm.tolist(), orn, physicsClientId=client)
+            checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+            assert not checker.is_valid(ready)
+            assert any(other == fruit.body_id for _, other in checker.contacts(ready))
+            allowed = CollisionChecker(client, scene.robot, obstacles, pairs, (fruit.body_id,), world=world)
+            assert allowed.is_valid(ready)
+            near = CollisionChecker(client, scene.robot, obstacles, pairs, world=world,
+                                    target=TargetAllowance(fruit.body_id, tuple(tcp), 0.05))
+            assert near.is_valid(ready)
+            far = CollisionChecker(client, scene.robot, obstacles, pairs, world=world,
+                                   target=TargetAllowance(fruit.body_id, tuple(tcp + [0.0, 0.0, 0.5]), 0.05))
+            assert not far.is_valid(ready)
+        finally:
+            p.resetBasePositionAndOrientation(fruit.body_id, home, orn, physicsClientId=client)
+        world.refresh()
+        sphere = next(b for b, s in world.sim_body_of.items() if s == fruit.body_id)
+        np.testing.assert_allclose(p.getBasePositionAndOrientation(sphere, physicsClientId=world.client)[0], home)
+
+
+def test_a_held_sphere_collides_with_obstacles_in_the_planning_world(apple):
+    client, scene, pairs, obstacles = apple
+    with PlanningWorld.from_scene(scene, 0.0) as world:
+        checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
+        tcp, _ = checker.tcp_pose(ready)
+        assert checker.is_valid(ready)
+        drop = tcp[2] - 0.0  # a sphere reaching from the TCP down to the (raised) ground plane
+        checker.attach_sphere(float(drop) + 0.05, (0.0, 0.0, 0.0))
+        assert not checker.is_valid(ready)
+        checker.detach()
+        assert checker.is_valid(ready)
+
+
+def test_a_picked_fruit_leaves_the_planning_world(apple):
+    client, scene, pairs, obstacles = apple
+    fruit = scene.fruits[-1]
+    with PlanningWorld.from_scene(scene, 0.0) as world:
+        sphere = next(b for b, s in world.sim_body_of.items() if s == fruit.body_id)
+        assert p.getBasePositionAndOrientation(sphere, physicsClientId=world.client)[0][2] > 0
+        scene.clip(fruit.id)  # off its stem (held, or in a bin)
+        world.refresh()
+        np.testing.assert_allclose(p.getBasePositionAndOrientation(sphere, physicsClientId=world.client)[0],
+                                   PARKED_FRUIT_M)
+
+
+def test_reach_plan_in_the_planning_world_is_valid_and_repeats(apple):
+    """A real reach query: solved, every 5 mm TCP step valid, the same path bit for bit when asked again."""
+    from workcell.commands.plan_bench import generate_queries
+
+    client, scene, pairs, obstacles = apple
+    with PlanningWorld.from_scene(scene, 0.01) as world:
+        checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        queries, _ = generate_queries(scene, checker, 2, np.random.default_rng(5))
+        assert queries
+        for q in queries:
+            first = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, seed=q.index,
+                         **checker.plan_options())
+            again = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, seed=q.index,
+                         **checker.plan_options())
+            assert first.ok, first.reason
+            assert first.recheck_checks > 0
+            assert np.array_equal(first.path_q, again.path_q)
+            assert first.validity_checks == again.validity_checks
+
+
+def _reach_digest() -> str:
+    """Build the apple scene and its planning world afresh, plan one reach query: the path's digest."""
+    import hashlib
+
+    from workcell.commands.plan_bench import generate_queries
+
+    client = connect()
+    try:
+        scene = build(client, load_scenario("apple"), np.random.default_rng(0), seed=0)
+        obstacles = tuple(scene.obstacle_body_ids()) + tuple(scene.fruit_body_ids())
+        with PlanningWorld.from_scene(scene) as world:
+            checker = CollisionChecker(client, scene.robot, obstacles,
+                                       disabled_collision_pairs(scene.robot.spec.srdf_path), world=world)
+            queries, _ = generate_queries(scene, checker, 2, np.random.default_rng(9))
+            q = queries[-1]
+            result = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, seed=21,
+                          **checker.plan_options())
+            assert result.ok, result.reason
+            return f"{hashlib.sha256(result.path_q.tobytes()).hexdigest()}:{result.validity_checks}"
+    finally:
+        p.disconnect(physicsClientId=client)
+
+
+def test_reach_plan_repeats_in_another_process():
+    import subprocess
+    import sys
+
+    script = ("import sys; sys.path.insert(0, 'tests'); from test_planning_world import _reach_digest; "
+              "print(_reach_digest())")
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert done.stdout.split()[-1] == _reach_digest()
