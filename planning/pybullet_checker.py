@@ -140,8 +140,9 @@ class CollisionChecker:
         self._dof = len(self._arm_joints)
         self.lower = np.array(robot.arm_lower, dtype=float)
         self.upper = np.array(robot.arm_upper, dtype=float)
-        self._lower_tol = self.lower - 1e-9
-        self._upper_tol = self.upper + 1e-9
+        self._lower_list = (self.lower - 1e-9).tolist()
+        self._upper_list = (self.upper + 1e-9).tolist()
+        self._twin_at: list[float] | None = None
         self.obstacle_body_ids = None if obstacle_body_ids is None else frozenset(int(b) for b in obstacle_body_ids)
         self.allowed_body_ids = frozenset(int(b) for b in allowed_body_ids)
         self.target = target
@@ -200,7 +201,6 @@ class CollisionChecker:
                                               MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING, physicsClientId=client)
         self._attached_id: int | None = None
         self._lever_arms: np.ndarray | None = None
-        self._last_tcp: tuple[np.ndarray, np.ndarray] | None = None
         self._attached_radius_m = 0.0
         self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
                                                                 physicsClientId=self.sim_client)])
@@ -295,6 +295,7 @@ class CollisionChecker:
     def _place(self, active: bool) -> None:
         if self.world is not None:
             return  # alone in its world: the twin never needs to be parked
+        self._twin_at = None
         pos = self._base_pos if active else self._base_pos + PARK_OFFSET_M
         p.resetBasePositionAndOrientation(self.twin_id, pos.tolist(), self._base_orn, physicsClientId=self.client)
         if self._attached_id is not None and not active:
@@ -315,7 +316,7 @@ class CollisionChecker:
                 self._place(False)
 
     def set_twin_q(self, q: Sequence[float]) -> None:
-        self._last_tcp = None
+        self._twin_at = None
         p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, np.asarray(q, dtype=float).reshape(-1, 1).tolist(),
                                    physicsClientId=self.client)
 
@@ -366,25 +367,29 @@ class CollisionChecker:
         return self._check(q, 0.0)
 
     def _check(self, q: Sequence[float], margin_m: float) -> bool:
-        q = np.asarray(q, dtype=float)
-        # one comparison pass: NaN fails both, so it also rejects non-finite values
-        if q.shape != (self._dof,) or not ((q >= self._lower_tol) & (q <= self._upper_tol)).all():
+        # The hot path of planning (~0.1-0.2 ms, thousands per plan): plain Python on 7 floats is faster
+        # than numpy here. NaN fails both comparisons, so non-finite values are rejected too.
+        values = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
+        if len(values) != self._dof or isinstance(values[0], list):
             return False
+        for v, lo, hi in zip(values, self._lower_list, self._upper_list, strict=True):
+            if not lo <= v <= hi:
+                return False
         self.checks += 1
-        if self.world is not None:  # the hot path of planning: the twin is always in place there
-            return self._check_placed(q, margin_m)
+        if self.world is not None or self._session_depth > 0:  # the twin is in place (always, in a world)
+            return self._check_placed(values, margin_m)
         with self.session():
-            return self._check_placed(q, margin_m)
+            ok = self._check_placed(values, margin_m)
+        self._twin_at = None  # parked again
+        return ok
 
-    def _check_placed(self, q: np.ndarray, margin_m: float) -> bool:
+    def _check_placed(self, values: list[float], margin_m: float) -> bool:
         client = self.client
-        self._last_tcp = None
-        p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, q.reshape(-1, 1).tolist(), physicsClientId=client)
+        p.resetJointStatesMultiDof(self.twin_id, self._arm_joints, [[v] for v in values], physicsClientId=client)
+        self._twin_at = values  # the TCP of this state can be read later without placing the twin again
         if self._attached_id is not None:
             self._place_attached()
         p.performCollisionDetection(physicsClientId=client)
-        tcp = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True, physicsClientId=client)[4]
-        self._last_tcp = (q.copy(), tcp)
         for r in p.getContactPoints(bodyA=self.twin_id, physicsClientId=client):
             if r[8] < margin_m and self._counted(Contact(r), margin_m):
                 return False
@@ -493,12 +498,13 @@ class CollisionChecker:
     def tcp_position_m(self, q: Sequence[float]) -> np.ndarray:
         """World TCP position (m) at arm configuration ``q`` (for the fine path re-check).
 
-        The re-check asks for the TCP of the state it has just checked: that position was read in the
-        same pass (see :meth:`_check`), so it is returned without placing the twin again.
+        The re-check asks for the TCP of the state it has just checked: the twin still stands there (see
+        :meth:`_check`), so only the forward kinematics of the TCP link is read.
         """
         q = np.asarray(q, dtype=float)
-        if self._last_tcp is not None and np.array_equal(q, self._last_tcp[0]):
-            return np.array(self._last_tcp[1])
+        if self._twin_at is not None and q.tolist() == self._twin_at:  # the twin still stands at q
+            return np.array(p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
+                                           physicsClientId=self.client)[4])
         return self.tcp_pose(q)[0]
 
     def default_motion_step_m(self) -> float:
