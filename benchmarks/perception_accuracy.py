@@ -135,8 +135,7 @@ def run_one(scenario, seed, renderer_name, camera):
                 continue
             matched.add(body)
             f, m = by_body[body], q.measurement
-            truth_free = true_free_space(client, f.position_m(), f.true_diameter_m / 2, cam_pos, body,
-                                         settings.measure.free_space)
+            truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space)
             records.append(dict(
                 visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
                 pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),
@@ -190,8 +189,7 @@ def run_scene(scenario, seed, renderer_name):
                 f = by_body[body]
                 if not 0.4 <= views[body].distance_m <= 1.2:
                     continue
-                truth_free = true_free_space(client, f.position_m(), f.true_diameter_m / 2, cam_pos, body,
-                                             settings.measure.free_space)
+                truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space)
                 records.append(dict(
                     visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
                     pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),

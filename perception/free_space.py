@@ -35,6 +35,11 @@ class FreeSpaceSettings:
     """The foliage colour the robot knows (used when ``ignore_leaves``)."""
     leaf_tolerance: float = 0.09
     """Chromaticity distance within which a point counts as foliage."""
+    stem_column_radius_m: float = 0.006
+    """The fruit's own stem rises straight up from its top: points this close to the vertical line
+    through the centre, above the fruit, are its stem (1.5 mm radius, plus fit error), not an obstacle."""
+    stem_length_max_m: float = 0.04
+    """How far above the fruit's top its own stem can reach (longest stems are ~30 mm)."""
 
 
 def approach_directions(centre_world: np.ndarray, camera_position_world: np.ndarray,
@@ -115,7 +120,11 @@ class FrameCloud:
         centre_world = np.asarray(centre_world, dtype=float)
         points = self._points_near(own, centre_world)
         own_ball_m = 1.05 * (outer_radius_m if outer_radius_m is not None else radius_m) + 0.004
-        points = points[((points - centre_world) ** 2).sum(axis=1) > own_ball_m**2]
+        rel = points - centre_world
+        outer_m = outer_radius_m if outer_radius_m is not None else radius_m
+        own_stem = ((rel[:, 0] ** 2 + rel[:, 1] ** 2 <= settings.stem_column_radius_m**2)
+                    & (rel[:, 2] > 0.0) & (rel[:, 2] <= outer_m + settings.stem_length_max_m))
+        points = points[((rel**2).sum(axis=1) > own_ball_m**2) & ~own_stem]
         cam_pos = self.frame.world_from_camera[:3, 3]
         named = approach_directions(centre_world, cam_pos, settings.tilt_deg)
         clearance = _clearances(points, centre_world, radius_m, np.array([d for _, d in named]), settings)
@@ -165,7 +174,43 @@ def free_space(frame: Frame, own: Detection, centre_world: np.ndarray, radius_m:
     """Clearance of every approach direction for the fruit ``own``.
 
     The fruit's own surface never blocks: neither its detected pixels nor any point within its outer
-    radius (rim pixels that missed the mask, its stem's base). For many fruit of one frame, build one
+    radius (rim pixels that missed the mask), nor its own stem (a thin column straight up from its top:
+    the hand closes below the spur, and the stem is what it detaches). For many fruit of one frame, build one
     :class:`FrameCloud` and call its ``free_space`` instead.
     """
     return FrameCloud(frame, settings).free_space(own, centre_world, radius_m, outer_radius_m)
+
+
+def block_by_neighbours(clearances: tuple[ApproachClearance, ...], centre_world: np.ndarray, radius_m: float,
+                        neighbours: list[tuple[np.ndarray, float]],
+                        settings: FreeSpaceSettings) -> tuple[ApproachClearance, ...]:
+    """Shorten each direction's clearance where a neighbouring fruit's fitted ball enters the hand's cylinder.
+
+    The depth image shows only the camera's side of a neighbour; the side that reaches into the hand's
+    cylinder (beside or behind the fruit) is hidden. Fruit are solid, so every other fruit found in the
+    frame counts as its fitted ball (``neighbours``: world centre and outer radius), seen or not.
+    """
+    if not neighbours:
+        return clearances
+    centre_world = np.asarray(centre_world, dtype=float)
+    centres = np.array([c for c, _ in neighbours], dtype=float)
+    radii = np.array([r for _, r in neighbours], dtype=float)
+    rel = centres - centre_world
+    length, hand = settings.approach_length_m, settings.hand_radius_m
+    required = length - radius_m
+    out = []
+    for c in clearances:
+        d = np.asarray(c.direction_world)
+        t = rel @ d
+        radial = np.linalg.norm(rel - t[:, None] * d, axis=1)
+        outside = np.maximum(radial - hand, 0.0)  # how far the ball's centre lies outside the tube
+        enters = outside < radii
+        half_chord = np.sqrt(np.maximum(radii**2 - outside**2, 0.0))
+        t_first = np.maximum(t - half_chord, 0.0)  # where along the axis the ball starts to block
+        blocking = enters & (t_first <= length) & (t + half_chord >= 0.0)
+        if not blocking.any():
+            out.append(c)
+            continue
+        clearance = min(c.clearance_m, max(0.0, float(t_first[blocking].min()) - radius_m))
+        out.append(ApproachClearance(c.name, c.direction_world, clearance, bool(clearance >= required - 1e-9)))
+    return tuple(out)

@@ -15,7 +15,7 @@ import numpy as np
 
 from perception.colour import chromaticity
 from perception.detect import DetectorSettings, detect
-from perception.free_space import FrameCloud
+from perception.free_space import FrameCloud, block_by_neighbours
 from perception.measure import MeasurementError, MeasureSettings, measure_all
 from perception.types import Detection, Frame, Measurement, SpeciesPrior
 
@@ -53,6 +53,7 @@ def perceive_frame(frame: Frame, priors: tuple[SpeciesPrior, ...] | list[Species
         if q is not None:
             out.append(q)
     out = _merge_split_blobs(out, frame, priors, settings, cloud)
+    out = _neighbours_are_solid(out, settings)
     cam = frame.world_from_camera[:3, 3]
     out.sort(key=lambda p: float(np.linalg.norm(np.asarray(p.measurement.centre_world_m) - cam)))
     return out
@@ -121,6 +122,23 @@ def _merge_split_blobs(percepts: list[Percept], frame: Frame, priors: tuple[Spec
         for group, det, m in zip(split, joined, measured, strict=True):
             q = _accept(det, m, frame, priors, settings)
             out.append(q if q is not None else max(group, key=view_quality))
+    return out
+
+
+def _neighbours_are_solid(percepts: list[Percept], settings: PerceptionSettings) -> list[Percept]:
+    """Free space with every other fruit of the frame as a solid ball (its hidden side blocks the hand too)."""
+    if len(percepts) < 2:
+        return percepts
+    balls = [(np.asarray(q.measurement.centre_world_m), 0.5 * max(q.measurement.dims_m)) for q in percepts]
+    out = []
+    for i, q in enumerate(percepts):
+        m = q.measurement
+        directions = block_by_neighbours(m.free_directions, balls[i][0], 0.5 * m.diameter_m,
+                                         balls[:i] + balls[i + 1:], settings.measure.free_space)
+        if directions != m.free_directions:
+            m = dataclasses.replace(m, free_directions=directions, free_space=any(c.free for c in directions))
+            q = Percept(q.detection, m)
+        out.append(q)
     return out
 
 

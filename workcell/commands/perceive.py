@@ -87,28 +87,40 @@ def match_body(percept: Percept, seg: np.ndarray, fruit_body_ids: set[int]) -> i
     return int(values[np.argmax(counts)])
 
 
-def true_free_space(client: int, centre_m: np.ndarray, radius_m: float, camera_position_m: np.ndarray,
-                    own_body: int, settings: FreeSpaceSettings, rays_per_ring: int = 12) -> dict[str, bool]:
-    """Geometric truth for each approach direction: rays through the hand's cylinder against the scene.
+def true_free_space(client: int, centre_m: np.ndarray, camera_position_m: np.ndarray, own_body: int,
+                    settings: FreeSpaceSettings) -> dict[str, bool]:
+    """Geometric truth for each approach direction: the hand's solid cylinder against the scene's shapes.
 
-    Rays run parallel to the approach direction from the fruit's equatorial plane out to the approach
-    length, on the axis and on rings at 1/3, 2/3 and 3/3 of the hand radius; any hit on another body's
-    collision shape blocks the direction. Non-colliding foliage is not hit (it is pushable).
+    The cylinder is the one :mod:`perception.free_space` tests (radius ``hand_radius_m`` about the
+    approach line, from the fruit's equatorial plane out to ``approach_length_m``); a direction is
+    blocked when it penetrates any other body's collision shape (``getClosestPoints`` with distance < 0,
+    exact, so a thin branch cannot slip between sample rays). Non-colliding foliage has no collision
+    shape and never blocks (it is pushable). The cylinder's collision shape stays on the client (pybullet's
+    ``removeCollisionShape`` prints a native warning on stdout); scoring makes one per fruit scored.
     """
+    length_m, hand_radius_m = settings.approach_length_m, settings.hand_radius_m
+    cylinder = p.createCollisionShape(p.GEOM_CYLINDER, radius=hand_radius_m, height=length_m,
+                                      physicsClientId=client)
     out = {}
     for name, d in approach_directions(centre_m, camera_position_m, settings.tilt_deg):
-        helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-        e1 = np.cross(d, helper)
-        e1 /= np.linalg.norm(e1)
-        e2 = np.cross(d, e1)
-        starts = [centre_m]
-        for ring in (1 / 3, 2 / 3, 1.0):
-            for a in np.linspace(0, 2 * np.pi, rays_per_ring, endpoint=False):
-                starts.append(centre_m + ring * settings.hand_radius_m * (np.cos(a) * e1 + np.sin(a) * e2))
-        starts = np.asarray(starts)
-        ends = starts + settings.approach_length_m * d
-        hits = p.rayTestBatch(starts.tolist(), ends.tolist(), physicsClientId=client)
-        out[name] = not any(h[0] >= 0 and h[0] != own_body for h in hits)
+        mid = np.asarray(centre_m, dtype=float) + 0.5 * length_m * d
+        axis = np.cross([0.0, 0.0, 1.0], d)  # turn the cylinder's z onto d
+        angle = float(np.arccos(np.clip(d[2], -1.0, 1.0)))
+        n = np.linalg.norm(axis)
+        quat = (p.getQuaternionFromAxisAngle((axis / n).tolist(), angle) if n > 1e-9
+                else (0.0, 0.0, 0.0, 1.0) if d[2] > 0 else (1.0, 0.0, 0.0, 0.0))
+        reach = np.full(3, 0.5 * length_m + hand_radius_m)
+        nearby = p.getOverlappingObjects((mid - reach).tolist(), (mid + reach).tolist(),
+                                         physicsClientId=client) or []
+        blocked = False
+        for body in sorted({b for b, _ in nearby} - {own_body}):
+            points = p.getClosestPoints(bodyA=-1, bodyB=body, distance=0.0, collisionShapeA=cylinder,
+                                        collisionShapePositionA=mid.tolist(),
+                                        collisionShapeOrientationA=list(quat), physicsClientId=client)
+            if any(pt[8] < 0.0 for pt in points):
+                blocked = True
+                break
+        out[name] = not blocked
     return out
 
 
@@ -229,8 +241,8 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
         }
         if fruit is not None:
             matched.add(body)
-            truth = true_free_space(client, np.asarray(fruit.position_m()), fruit.true_diameter_m / 2,
-                                    poses[index][:3, 3], body, settings.measure.free_space)
+            truth = true_free_space(client, np.asarray(fruit.position_m()), poses[index][:3, 3], body,
+                                    settings.measure.free_space)
             entry["true_free_space"] = any(truth.values())
             labels[index].append((q, f"{fruit.id} {1000 * m.diameter_m:.1f}/{1000 * fruit.true_diameter_m:.1f}"))
         else:
