@@ -165,6 +165,7 @@ def plan(
     simplify_steps: int = DEFAULT_SIMPLIFY_STEPS,
     try_direct: bool = True,
     lever_arms_m: Sequence[float] | None = None,
+    lever_arms_at_m: Callable[[np.ndarray], np.ndarray] | None = None,
     verify_tcp_step_m: float = 0.005,
     motion_step_m: float | None = None,
     range_m: float | None = None,
@@ -184,6 +185,11 @@ def plan(
       ``motion_step_m`` (bound: ``sum_j lever_arm_j * |dq_j|``), in bisection order. With a checker that
       keeps a clearance ``m`` this is conservative for ``motion_step_m <= 2 m``. ``range_m`` is then the
       RRT extension length in that metric (default :data:`DEFAULT_RANGE_M`).
+    - ``lever_arms_at_m(q)`` (optional, e.g. :meth:`CollisionChecker.lever_arms_at`): the lever arms *at*
+      ``q`` (distance of the farthest moving point from each joint axis). A motion from ``a`` then gets
+      the tighter of the two provable travel bounds ``sum_j r_j^max |dq_j|`` and ``sum_j |dq_j| (r_j(a) +
+      sum_{k>j} r_k^max |dq_k|)`` (a point's distance from axis j grows at most as fast as the joints
+      after j move it), so fewer states are checked for the same guarantee.
 
     ``window_rad`` narrows, for planning only, each joint whose limits span more than a full turn to
     ``[min(start, goal) - window_rad, max(start, goal) + window_rad]`` (the +-2 pi wrists): a reach never
@@ -285,7 +291,7 @@ def plan(
         if budget_s <= 0:
             break
         problem = _Problem(start_v, goal_v, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
-                           None if step is None else arms, step,
+                           None if step is None else arms, step, lever_arms_at_m if step is not None else None,
                            (range_m or DEFAULT_RANGE_M) if step is not None else None, simplify,
                            seed + attempt, max_iterations if counted else None, simplify_steps, try_direct)
         ompl_level = "LOG_DEBUG" if log.isEnabledFor(logging.DEBUG) else "LOG_ERROR"
@@ -352,6 +358,7 @@ class _Problem:
     scale: np.ndarray | None
     """Lever arms: OMPL's coordinate j is ``scale[j] * q[j]`` (None: plain joint space)."""
     motion_step_m: float | None
+    arms_at: Callable[[np.ndarray], np.ndarray] | None
     range_m: float | None
     simplify: bool | str
     seed: int
@@ -392,10 +399,45 @@ def bisection_fractions(n: int) -> np.ndarray:
     return fractions
 
 
-def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable[[np.ndarray], bool]):
+class _TravelBound:
+    """The robot-point travel bound of a motion, in the lever-arm-scaled coordinates ``x = r_max * q``.
+
+    Without ``arms_at``: ``sum_j |dx_j|`` (the L1 norm). With it, also the state-dependent bound
+    ``sum_j |dq_j| (r_j(a) + sum_{k>j} r_k^max |dq_k|)`` (see :func:`plan`), and the smaller one is used.
+    ``r(a)`` is cached per start state (tree states start many motions).
+    """
+
+    CACHE_LIMIT = 20000
+
+    def __init__(self, scale: np.ndarray, arms_at: Callable[[np.ndarray], np.ndarray] | None, step: float) -> None:
+        self.scale = scale
+        self.arms_at = arms_at
+        self.step = step
+        self._cache: dict[bytes, np.ndarray] = {}
+
+    def __call__(self, a: np.ndarray, d: np.ndarray) -> float:
+        coarse = float(np.sum(np.abs(d)))
+        if self.arms_at is None or coarse <= 4 * self.step:
+            return coarse  # a state-dependent bound cannot save a check here
+        key = a.tobytes()
+        arms = self._cache.get(key)
+        if arms is None:
+            if len(self._cache) >= self.CACHE_LIMIT:
+                self._cache.clear()
+            arms = np.asarray(self.arms_at(a / self.scale), dtype=float)
+            self._cache[key] = arms
+        dq = np.abs(d) / self.scale
+        later = np.cumsum((self.scale * dq)[::-1])[::-1]  # sum_{k>=j} r_k^max |dq_k|
+        after = np.append(later[1:], 0.0)  # sum_{k>j}
+        return min(coarse, float(np.sum(dq * (arms + after))))
+
+
+def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable[[np.ndarray], bool],
+                                bound: _TravelBound):
     """An OMPL motion validator: checks so no robot point moves more than ``step`` between checked states.
 
-    In the lever-arm-scaled coordinates the bound ``sum_j r_j |dq_j|`` is the L1 norm of the difference.
+    ``bound`` gives the travel bound of the whole motion; it is split evenly (the bound's integrand grows
+    along the motion, so the last part has the largest share and ``ceil(bound / step)`` parts suffice).
     ``s1`` is valid by OMPL's contract; ``s2`` is checked first, then the interior in bisection order.
     """
 
@@ -408,7 +450,7 @@ def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable
             if not valid_x(b):
                 return False
             d = b - a
-            n = math.ceil(float(np.sum(np.abs(d))) / step)
+            n = math.ceil(bound(a, d) / step)
             for f in bisection_fractions(max(n, 1)):
                 if not valid_x(a + d * f):
                     return False
@@ -443,7 +485,8 @@ def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
     si.setStateValidityChecker(lambda state: valid_x(np.array([state[j] for j in range(dof)])))
     if pr.motion_step_m is not None:
         si.setStateValidityCheckingResolution(min(1.0, pr.motion_step_m / space.getMaximumExtent()))
-        si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, valid_x))
+        bound = _TravelBound(scale, pr.arms_at, pr.motion_step_m)
+        si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, valid_x, bound))
     else:
         si.setStateValidityCheckingResolution(min(1.0, pr.resolution / space.getMaximumExtent()))
     si.setup()

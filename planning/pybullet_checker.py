@@ -96,6 +96,13 @@ def _robot_parts(robot: Any) -> tuple[int, int, Sequence[int], str, Any]:
     return robot.client, robot.body_id, tuple(robot.arm_joint_indices), robot.spec.tcp_link, robot.spec.urdf_path
 
 
+def _rotate(quat_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``v`` (n x 3) by unit quaternions (n x 4, xyzw), row by row."""
+    u, w = quat_xyzw[:, :3], quat_xyzw[:, 3:4]
+    t = 2.0 * np.cross(u, v)
+    return v + w * t + np.cross(u, t)
+
+
 class CollisionChecker:
     """``is_valid(q)`` for the robot's arm q against itself (minus SRDF pairs) and the obstacles.
 
@@ -201,6 +208,12 @@ class CollisionChecker:
                                               MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING, physicsClientId=client)
         self._attached_id: int | None = None
         self._lever_arms: np.ndarray | None = None
+        self._spheres: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._revolute = [infos[j][2] == p.JOINT_REVOLUTE for j in self._arm_joints]
+        self._joint_axes_array = np.array([infos[j][13] for j in self._arm_joints], dtype=float)  # child frames
+        spheres_links = [link for link in self._link_names if link != -1 and self._rigid_root(link) != -1]
+        self._downstream_links = {j: [link for link in spheres_links if self._is_downstream(link, j)]
+                                  for j in self._arm_joints}
         self._attached_radius_m = 0.0
         self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
                                                                 physicsClientId=self.sim_client)])
@@ -227,6 +240,14 @@ class CollisionChecker:
                 if rigid_group(a) == rigid_group(b):
                     ignored.add(frozenset((a, b)))
         return frozenset(ignored)
+
+    def _is_downstream(self, link: int, joint: int) -> bool:
+        """True when ``joint`` (a child link's index) is ``link`` or one of its ancestors."""
+        while link != -1:
+            if link == joint:
+                return True
+            link = self._parents[link]
+        return False
 
     def _rigid_root(self, link: int) -> int:
         """The nearest arm joint at or above ``link`` (-1: the base): links with the same root never move apart."""
@@ -444,6 +465,72 @@ class CollisionChecker:
         with self.session():
             return self._lever_arms_here()
 
+    def _link_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per link with collision geometry: (link index, bounding-sphere centre in the link frame, radius)."""
+        if self._spheres is None:
+            links, centres, radii = [], [], []
+            with self.session():
+                self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
+                for link in self._link_names:
+                    if link == -1 or self._rigid_root(link) == -1:
+                        continue  # fixed to the base: never moves
+                    lo, hi = p.getAABB(self.twin_id, link, physicsClientId=self.client)
+                    if not np.all(np.isfinite(lo)) or np.allclose(lo, hi):
+                        continue
+                    state = p.getLinkState(self.twin_id, link, computeForwardKinematics=True,
+                                           physicsClientId=self.client)
+                    centre_world = (np.array(lo) + np.array(hi)) / 2
+                    inv_pos, inv_orn = p.invertTransform(state[4], state[5], physicsClientId=self.client)
+                    local = p.multiplyTransforms(inv_pos, inv_orn, centre_world.tolist(), (0, 0, 0, 1),
+                                                 physicsClientId=self.client)[0]
+                    links.append(link)
+                    centres.append(local)
+                    radii.append(float(np.linalg.norm(np.subtract(hi, lo)) / 2))  # the AABB's half-diagonal
+            self._spheres = (np.array(links, dtype=int), np.array(centres, dtype=float), np.array(radii))
+            self._downstream = [np.array([i for i, link in enumerate(links) if link in self._downstream_links[j]],
+                                         dtype=int) for j in self._arm_joints]
+        return self._spheres
+
+    def lever_arms_at(self, q: Sequence[float]) -> np.ndarray:
+        """Per arm joint, the farthest any moving robot point is from that joint's *axis* at configuration q.
+
+        Tighter than :meth:`lever_arms_m` (a bound over all configurations, measured from the joint's
+        origin): at q, joint ``j`` turning by ``dq`` moves no point farther than ``lever_arms_at(q)[j] *
+        |dq|``. Points are bounded by each link's bounding sphere (its AABB's half-diagonal at the zero
+        posture, which holds at every posture). Prismatic joints get 1. The motion validator of
+        :func:`planning.plan` turns this into a provable travel bound over a motion (``lever_arms_at_m``).
+        """
+        links, centres, radii = self._link_spheres()
+        values = np.asarray(q, dtype=float)
+        with self.session():
+            self.set_twin_q(values)
+            states = p.getLinkStates(self.twin_id, self._arm_joints + links.tolist(), computeForwardKinematics=True,
+                                     physicsClientId=self.client)
+        pos = np.array([s[4] for s in states])
+        quat = np.array([s[5] for s in states])
+        joint_pos, link_pos = pos[: self._dof], pos[self._dof:]
+        world_centres = link_pos + _rotate(quat[self._dof:], centres)
+        axes = _rotate(quat[: self._dof], self._joint_axes_array)
+        arms = np.ones(self._dof)
+        held_centre = None
+        if self._attached_id is not None:  # the held fruit moves with the hand: its points count too
+            tcp = p.getLinkState(self.twin_id, self._tcp_link, physicsClientId=self.client)
+            held_centre = np.array(p.multiplyTransforms(tcp[4], tcp[5], self._attached_offset.tolist(), (0, 0, 0, 1),
+                                                        physicsClientId=self.client)[0])
+        for k in range(self._dof):
+            if not self._revolute[k]:
+                continue
+            axis = axes[k]
+            centres_k, radii_k = world_centres[self._downstream[k]], radii[self._downstream[k]]
+            if held_centre is not None:
+                centres_k = np.vstack([centres_k, held_centre])
+                radii_k = np.append(radii_k, self._attached_radius_m)
+            rel = centres_k - joint_pos[k]
+            along = rel @ axis
+            dist = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel) - along * along, 0.0))
+            arms[k] = float(np.max(dist + radii_k)) if len(dist) else 1e-6
+        return np.maximum(arms, 1e-6)
+
     def _lever_arms_here(self) -> np.ndarray:
         self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
         n = p.getNumJoints(self.twin_id, physicsClientId=self.client)
@@ -518,22 +605,27 @@ class CollisionChecker:
         return float(min(MAX_MOTION_STEP_M, max(DEFAULT_MOTION_STEP_M, 2.0 * self.clearance_m)))
 
     def plan_options(self, motion_step_m: float | None = None, window_rad: float | None = math.pi,
-                     verify_tcp_step_m: float = 0.005) -> dict[str, Any]:
+                     verify_tcp_step_m: float = 0.005, state_lever_arms: bool = False) -> dict[str, Any]:
         """Keyword arguments for :func:`planning.plan` that fit this checker.
 
         ``plan(start, goal, checker.is_valid, checker.lower, checker.upper, **checker.plan_options())``
         plans in the lever-arm metric, checks motions so no robot point moves more than ``motion_step_m``
         between checked states (default :meth:`default_motion_step_m`), and re-checks the result (without
         margin; in a planning world, against the inflated geometry) so the TCP moves at most
-        ``verify_tcp_step_m`` between checked states.
+        ``verify_tcp_step_m`` between checked states. ``state_lever_arms`` adds :meth:`lever_arms_at` (the
+        tighter, state-dependent travel bound): measured on the apple reach queries it saves ~11 % of the
+        checks but costs more CPU than it saves (one forward-kinematics pass per tree state), so it is off.
         """
         if motion_step_m is None:
             motion_step_m = self.default_motion_step_m()
         if self._lever_arms is None:
             self._lever_arms = self.lever_arms_m()
-        return {"lever_arms_m": self._lever_arms, "motion_step_m": motion_step_m, "window_rad": window_rad,
-                "verify_is_valid": self.is_valid_exact, "tcp_position_m": self.tcp_position_m,
-                "verify_tcp_step_m": verify_tcp_step_m}
+        options = {"lever_arms_m": self._lever_arms, "motion_step_m": motion_step_m, "window_rad": window_rad,
+                   "verify_is_valid": self.is_valid_exact, "tcp_position_m": self.tcp_position_m,
+                   "verify_tcp_step_m": verify_tcp_step_m}
+        if state_lever_arms:
+            options["lever_arms_at_m"] = self.lever_arms_at
+        return options
 
     # --- lifetime ----------------------------------------------------------------------------------------
 

@@ -232,3 +232,33 @@ def test_reach_plan_repeats_in_another_process():
     done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     assert done.stdout.split()[-1] == _reach_digest()
+
+
+def test_state_lever_arms_bound_the_real_travel(apple):
+    """The state-dependent travel bound of a motion is never less than how far a robot point really moves."""
+    from planning.ompl_planner import _TravelBound
+
+    client, scene, pairs, obstacles = apple
+    rng = np.random.default_rng(13)
+    with PlanningWorld.from_scene(scene, 0.0) as world:
+        checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        arms_max = checker.lever_arms_m()
+        bound = _TravelBound(arms_max, checker.lever_arms_at, step=1e-9)
+        links = list(checker._link_spheres()[0])
+        tight = 0
+        for a in _near_ready(scene, checker, rng, 20):
+            b = np.clip(a + rng.normal(0.0, 0.15, size=a.shape), checker.lower, checker.upper)
+            travel = np.zeros(len(links) + 1)
+            previous = None
+            for t in np.linspace(0.0, 1.0, 60):
+                checker.set_twin_q(a + t * (b - a))
+                states = p.getLinkStates(checker.twin_id, links + [checker._tcp_link], computeForwardKinematics=True,
+                                         physicsClientId=world.client)
+                points = np.array([s[4] for s in states])
+                if previous is not None:
+                    travel += np.linalg.norm(points - previous, axis=1)
+                previous = points
+            limit = bound(arms_max * a, arms_max * (b - a))
+            assert travel.max() <= limit + 1e-9
+            tight += limit < float(np.sum(arms_max * np.abs(b - a))) - 1e-12
+        assert tight > 0  # the state-dependent bound was the smaller one at least once
