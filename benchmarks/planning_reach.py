@@ -3,7 +3,8 @@
 ``python -m benchmarks.planning_reach [--queries 100] [--planners RRTConnect,RRT*,PRM,KPIECE1,BIT*]
 [--time-limit 1] [--json PATH]`` runs ``workcell plan-bench``'s query set per scenario and prints, per
 planner: solved fraction, median / p90 planning time (simplification and the 5 mm re-check included),
-median collision checks. Timings depend on machine load: run on a quiet machine.
+median collision checks, and the same times as CPU time of this process (what one quiet core would take;
+wall time on a shared machine includes waiting for a core). Timings depend on machine load.
 """
 
 from __future__ import annotations
@@ -41,11 +42,14 @@ def main(argv: list[str] | None = None) -> int:
                    "checks_median": float(np.median(checks)) if checks else float("nan"),
                    "failures": s["failures"]}
             figures[scenario][name] = row
-            row["solved_within_limit"] = s["solved_within_limit"]
+            for key in ("solved_within_limit", "solved_within_limit_cpu", "cpu_time_s_median", "cpu_time_s_p90"):
+                row[key] = s[key]
             sys.stdout.write(f"{scenario:7s} {name:10s} solved {s['solved']:3d}/{s['queries']:3d} "
                              f"({s['solved_within_limit']:3d} within {args.time_limit:g} s) "
                              f"median {s['time_s_median'] * 1e3:7.1f} ms  p90 {s['time_s_p90'] * 1e3:7.1f} ms  "
-                             f"checks median {row['checks_median']:6.0f}  failures {s['failures']}\n")
+                             f"checks median {row['checks_median']:6.0f}  CPU median {s['cpu_time_s_median'] * 1e3:6.1f} ms "
+                             f"p90 {s['cpu_time_s_p90'] * 1e3:6.1f} ms ({s['solved_within_limit_cpu']} within the limit)  "
+                             f"failures {s['failures']}\n")
         sys.stdout.write(f"{scenario}: {total:.1f} s in all\n")
         sys.stdout.flush()
     if args.json:

@@ -123,16 +123,18 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
                     "time_limit_s": repr(time_limit_s), "simplify": "fast",
                     "max_iterations": repr(iteration_budget(name))})
                 for q in query_list:
+                    cpu0 = time.process_time()
                     r = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, planner=name,
                              time_limit_s=time_limit_s, max_iterations=iteration_budget(name), simplify=True,
                              seed=seed * 100003 + q.index, **options)
+                    cpu_s = time.process_time() - cpu0
                     # plan() re-checked the path (5 mm TCP steps, no margin); an independent count here
                     verified, verify_checks = False, 0
                     if r.ok:
                         check = recheck_path_tcp(r.path_q, checker.is_valid_exact, checker.tcp_position_m,
                                                  VERIFY_STEP_M)
                         verified, verify_checks = check.ok, check.checks
-                    per.append((q, r, verified))
+                    per.append((q, r, verified, cpu_s))
                     bench_runs.runs.append({
                         "time": r.planning_time_s - r.simplify_time_s, "simplification time": r.simplify_time_s,
                         "solved": r.ok, "status": status_index(r.status),
@@ -153,28 +155,32 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
     total = time.perf_counter() - started
 
     def summary(per):
-        times = np.array([r.planning_time_s for _, r, _ in per if r.ok])
-        lengths = np.array([r.path_length for _, r, _ in per if r.ok])
-        solved = sum(1 for _, r, _ in per if r.ok)
+        times = np.array([r.planning_time_s for _, r, _, _ in per if r.ok])
+        cpu = np.array([c for _, r, _, c in per if r.ok])
+        lengths = np.array([r.path_length for _, r, _, _ in per if r.ok])
+        solved = sum(1 for _, r, _, _ in per if r.ok)
         failures: dict[str, int] = {}
-        for _, r, _ in per:
+        for _, r, _, _ in per:
             if not r.ok:
                 failures[r.failure.value] = failures.get(r.failure.value, 0) + 1
         return {
             "queries": len(per), "solved": solved,
             "solved_fraction": solved / len(per) if per else float("nan"),
-            "verified": sum(1 for _, r, v in per if r.ok and v),
+            "verified": sum(1 for _, r, v, _ in per if r.ok and v),
             "solved_within_limit": int(np.sum(times <= time_limit_s)),
             "time_s_median": float(np.median(times)) if len(times) else float("nan"),
             "time_s_p90": float(np.percentile(times, 90)) if len(times) else float("nan"),
             "time_s_max": float(times.max()) if len(times) else float("nan"),
+            "cpu_time_s_median": float(np.median(cpu)) if len(cpu) else float("nan"),
+            "cpu_time_s_p90": float(np.percentile(cpu, 90)) if len(cpu) else float("nan"),
+            "solved_within_limit_cpu": int(np.sum(cpu <= time_limit_s)),
             "path_length_median": float(np.median(lengths)) if len(lengths) else float("nan"),
             "failures": failures,
             "runs": [{"query": q.index, "fruit_id": q.fruit_id, "ok": r.ok, "verified": v,
                       "failure": None if r.ok else r.failure.value, "time_s": r.planning_time_s,
                       "simplify_time_s": r.simplify_time_s, "path_length": r.path_length if r.ok else None,
-                      "validity_checks": r.validity_checks, "iterations": r.iterations,
-                      "status": r.status} for q, r, v in per],
+                      "cpu_time_s": c, "validity_checks": r.validity_checks, "iterations": r.iterations,
+                      "status": r.status} for q, r, v, c in per],
         }
 
     per_planner = {name: summary(per) for name, per in results.items()}
