@@ -194,7 +194,8 @@ def run_scene(scenario, seed, renderer_name):
                     visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
                     pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),
                     grade_true=scenario.grade_of(f.true_diameter_m), grade_est=scenario.grade_of(m.diameter_m),
-                    free_est=m.free_space, free_true=any(truth_free.values()), species_ok=m.species == f.species))
+                    free_est=m.free_space, free_true=any(truth_free.values()), species_ok=m.species == f.species,
+                    free_directions_agree=[c.free == truth_free[c.name] for c in m.free_directions]))
             truth += [dict(visible=v.visible_fraction, found=b in matched) for b, v in views.items()
                       if 0.4 <= v.distance_m <= 1.2]
         merged = merge_views(per_camera)
@@ -232,6 +233,8 @@ def summarise(records, truth, fps, times):
         "grade_confusion_true_by_estimated": confusion,
         "free_space_agreement": sum(r["free_est"] == r["free_true"] for r in records) / max(len(records), 1),
         "free_space_true_share": sum(r["free_true"] for r in records) / max(len(records), 1),
+        "free_direction_agreement": (float(np.mean([a for r in records for a in r["free_directions_agree"]]))
+                                     if records and "free_directions_agree" in records[0] else None),
         "species_agreement": sum(r["species_ok"] for r in records) / max(len(records), 1),
         "false_positives": fps,
         "frame_time_s_median": {k: float(np.median(v)) for k, v in times.items()},

@@ -31,6 +31,10 @@ class MeasureSettings:
     """Fewer surface points than this cannot fix a sphere reliably."""
     rotative_rms_fraction: float = 0.04
     """a4 holds when the fit's RMS residual is below this share of the radius (bodies of revolution)."""
+    min_curvature_evidence: float = 5.0
+    """A fruit's surface is curved: the best plane must leave at least this many times the shape fit's
+    RMS residual. Flat-faced things of a fruit's colour (a box-shaped finger, a label) fit an ellipsoid
+    only 2-4x better than a plane; fruit caps, even 15 % visible, 9x and more (the rendered shipped scenes)."""
     size_margin: float = 0.25
     """A diameter beyond the species' range by more than this fraction is flagged size_outside_prior."""
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
@@ -120,6 +124,8 @@ def _finish(detection: Detection, frame: Frame, priors, settings: MeasureSetting
     rotative = bool(rms <= settings.rotative_rms_fraction * equatorial_m)
     if not rotative:
         flags.append("poor_fit")
+    if _plane_rms_m(pts_cam) < settings.min_curvature_evidence * rms:
+        flags.append("flat")
 
     clearances = cloud.free_space(detection, centre_world, equatorial_m, outer_radius_m=float(np.max(axes)))
     weight_kg = volume_m3 * prior.density_kg_m3
@@ -145,6 +151,12 @@ def _finish(detection: Detection, frame: Frame, priors, settings: MeasureSetting
         fit_rms_m=float(rms),
         flags=tuple(flags),
     )
+
+
+def _plane_rms_m(points: np.ndarray) -> float:
+    """RMS distance of ``points`` (N, 3) from their best-fitting plane (the smallest principal spread)."""
+    centred = points - points.mean(axis=0)
+    return float(np.sqrt(max(np.linalg.eigvalsh(centred.T @ centred / len(points))[0], 0.0)))
 
 
 def _hanging_frame(up_cam: np.ndarray) -> np.ndarray:

@@ -88,6 +88,9 @@ def _accept(det: Detection, m: Measurement | MeasurementError, frame: Frame, pri
     if not m.rotative:
         log.debug("dropped a blob at %s: not round (rms %.4f m)", det.bbox_px, m.fit_rms_m)
         return None
+    if "flat" in m.flags:
+        log.debug("dropped a blob at %s: flat, not a fruit's curved surface", det.bbox_px)
+        return None
     chosen = _species_by_size(det, m, frame, priors, settings)
     if chosen is None:
         log.debug("dropped a blob at %s: diameter %.4f m fits no species", det.bbox_px, m.diameter_m)
