@@ -262,3 +262,27 @@ def test_state_lever_arms_bound_the_real_travel(apple):
             assert travel.max() <= limit + 1e-9
             tight += limit < float(np.sum(arms_max * np.abs(b - a))) - 1e-12
         assert tight > 0  # the state-dependent bound was the smaller one at least once
+
+
+def test_colliding_leaves_are_copied_as_boxes():
+    """With ``leaves.collide`` the leaf clusters are obstacles in the planning world too, mapped to their bodies."""
+    import dataclasses
+
+    scenario = load_scenario("apple")
+    leaves = dataclasses.replace(scenario.orchard.leaves, collide=True, clusters=60)
+    scenario = dataclasses.replace(scenario, orchard=dataclasses.replace(scenario.orchard, leaves=leaves))
+    client = connect()
+    try:
+        scene = build(client, scenario, np.random.default_rng(1), seed=1)
+        with PlanningWorld.from_scene(scene, 0.0) as world:
+            leaf_bodies = {b for tree in scene.trees for b in tree.leaf_body_ids}
+            copies = [b for b, s in world.sim_body_of.items() if s in leaf_bodies]
+            clusters = sum(len(tree.geometry.leaf_centres) for tree in scene.trees)
+            assert clusters > 0 and len(copies) == clusters
+            tree = next(t for t in scene.trees if t.geometry.leaf_centres)
+            centre = tree.geometry.leaf_centres[0]
+            hit = p.rayTest((centre + [0.0, 0.0, 0.5]).tolist(), centre.tolist(), physicsClientId=world.client)[0][0]
+            assert world.sim_body_of.get(hit) in leaf_bodies | {t.wood_body_id for t in scene.trees} | set(
+                scene.fruit_body_ids())
+    finally:
+        p.disconnect(physicsClientId=client)
