@@ -13,6 +13,12 @@ disabled pairs (and pairs rigidly fixed to each other in the hand), and contacts
 The real robot and every other body are never touched, so the world is left exactly as found;
 the twin is parked again after each check (or at the end of a :meth:`session`), and removed by
 :meth:`close`. Never step physics while a session is open.
+
+A separate planning world (``world=``, built by ``workcell.planning_world.PlanningWorld``) is the fast
+way: a second DIRECT client with static, inflated copies of the obstacles and the twin standing on the
+robot's base for good. A check there skips the simulated world's fruit-on-stem pairs, and the inflation
+is a real clearance (Bullet reports penetrations only, so ``margin_m`` in the simulated world does
+nothing). Body ids stay the simulated ones in this class's interface; the world maps them.
 """
 
 from __future__ import annotations
@@ -109,8 +115,9 @@ class CollisionChecker:
     ``obstacle_body_ids``: bodies that count (None: every body but the robot). ``disabled_pairs``:
     link-name pairs to ignore (``workcell.robot.disabled_collision_pairs(srdf)``). ``allowed_body_ids``:
     bodies whose contacts never count (e.g. the fruit held in the hand). ``margin_m``: a state is
-    invalid when any counted pair is closer than this (a safety margin that makes a check step of up
-    to ``2 * margin_m`` of robot-point travel conservative).
+    invalid when any counted pair is closer than this; in the simulated world Bullet reports
+    penetrations only, so it has no effect there. ``world``: check in that planning world instead (its
+    ``clearance_m`` is the margin, and ``margin_m`` may not exceed it); all ids stay simulated ids.
     """
 
     def __init__(
