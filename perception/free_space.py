@@ -192,25 +192,23 @@ def block_by_neighbours(clearances: tuple[ApproachClearance, ...], centre_world:
     """
     if not neighbours:
         return clearances
-    centre_world = np.asarray(centre_world, dtype=float)
     centres = np.array([c for c, _ in neighbours], dtype=float)
-    radii = np.array([r for _, r in neighbours], dtype=float)
-    rel = centres - centre_world
-    length, hand = settings.approach_length_m, settings.hand_radius_m
-    required = length - radius_m
+    radii = np.array([r for _, r in neighbours], dtype=float)[:, None]
+    rel = centres - np.asarray(centre_world, dtype=float)  # (N, 3)
+    directions = np.array([c.direction_world for c in clearances], dtype=float)  # (K, 3)
+    t = rel @ directions.T  # (N, K): along each approach axis
+    radial = np.sqrt(np.maximum((rel * rel).sum(axis=1)[:, None] - t * t, 0.0))
+    outside = np.maximum(radial - settings.hand_radius_m, 0.0)  # how far each centre lies outside each tube
+    half_chord = np.sqrt(np.maximum(radii**2 - outside**2, 0.0))
+    t_first = np.maximum(t - half_chord, 0.0)  # where along the axis the ball starts to block
+    blocking = (outside < radii) & (t_first <= settings.approach_length_m) & (t + half_chord >= 0.0)
+    first = np.where(blocking, t_first, np.inf).min(axis=0)  # (K,)
+    required = settings.approach_length_m - radius_m
     out = []
-    for c in clearances:
-        d = np.asarray(c.direction_world)
-        t = rel @ d
-        radial = np.linalg.norm(rel - t[:, None] * d, axis=1)
-        outside = np.maximum(radial - hand, 0.0)  # how far the ball's centre lies outside the tube
-        enters = outside < radii
-        half_chord = np.sqrt(np.maximum(radii**2 - outside**2, 0.0))
-        t_first = np.maximum(t - half_chord, 0.0)  # where along the axis the ball starts to block
-        blocking = enters & (t_first <= length) & (t + half_chord >= 0.0)
-        if not blocking.any():
+    for c, t_block in zip(clearances, first, strict=True):
+        if not np.isfinite(t_block):
             out.append(c)
             continue
-        clearance = min(c.clearance_m, max(0.0, float(t_first[blocking].min()) - radius_m))
+        clearance = min(c.clearance_m, max(0.0, float(t_block) - radius_m))
         out.append(ApproachClearance(c.name, c.direction_world, clearance, bool(clearance >= required - 1e-9)))
     return tuple(out)
