@@ -7,10 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
-
 from conftest import REPO, run_cli
 
-SMALL = REPO / "tests" / "scenarios" / "apple_small.toml"
+SMALL = REPO / "tests" / "data" / "apple_small.toml"
 WALL_CLOCK_FIELDS = {"wall_time_s", "stage_time_s", "wall_time_s_per_pick_median", "realtime_factor"}
 CONTRACT_FRUIT_FIELDS = {
     "id", "species", "true_diameter_m", "estimated_diameter_m", "configuration", "attempts", "outcome",

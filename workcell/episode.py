@@ -177,6 +177,7 @@ class Episode:
         p.enableJointForceTorqueSensor(self.robot.body_id, self.ft_joint, True, physicsClientId=self.client)
         self.records: dict[str, FruitRecord] = {}
         self.handled_centres: list[np.ndarray] = []
+        self._survey_cache: list[Percept] | None = None
         self.current: Target | None = None
         self._last_wrist_rgb: np.ndarray | None = None
         self.events: list[dict[str, Any]] = []
@@ -307,11 +308,21 @@ class Episode:
 
     # --- the steps of a pick --------------------------------------------------------------------------
 
-    def _nearest_unhandled(self) -> Percept | None:
-        """The nearest fruit the platform cameras see that was not handled yet (the lift axis counts double)."""
+    def _unhandled(self, percepts: list[Percept]) -> list[Percept]:
         done = self.handled_centres
-        candidates = [q for q in self.survey() if all(
+        return [q for q in percepts if all(
             np.linalg.norm(np.asarray(q.measurement.centre_world_m) - c) > MATCH_RADIUS_M for c in done)]
+
+    def _nearest_unhandled(self) -> Percept | None:
+        """The nearest fruit the platform cameras saw that was not handled yet (the lift axis counts double).
+
+        The canopy is surveyed once and the list worked through (the wrist camera re-measures each
+        fruit up close before the grasp); when it runs out, a fresh survey catches fruit that were hidden
+        or have moved, and the episode ends when that finds nothing new."""
+        candidates = self._unhandled(self._survey_cache or [])
+        if not candidates:
+            self._survey_cache = self.survey()
+            candidates = self._unhandled(self._survey_cache)
         if not candidates:
             return None
         # from the last fruit (the arm comes back from the bins to the canopy): a short tour along the wall
@@ -343,17 +354,27 @@ class Episode:
             return AttemptResult(0, False, "reach", "perception found no free approach direction", unreachable=True)
         if self.hand.configuration != TRAVEL_CONFIGURATION:
             self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
-        checker = self.mover.checker(allowed=self._fruit_touching_robot())
+        centre = np.asarray(m.centre_world_m, dtype=float)
+        fruit_body = self._body_near(centre)
+        likely = self.choose(target.percept).configurations[0]  # the wrist look may still change it
+        allowance = TargetAllowance(fruit_body, centre, m.diameter_m / 2 + 0.10) if fruit_body is not None else None
+        checker = self.mover.checker(allowed=self._fruit_touching_robot(), target=allowance)
         try:
-            goals = []
+            reachable, open_lines = [], []
             for a in approaches:
                 res = self.mover.ik(checker, a.pre_grasp, [self.robot.arm_q(), *self._ik_seeds()])
-                if res.ok:
-                    goals.append((a, res.q))
-            if not goals:
+                if not res.ok:
+                    continue
+                reachable.append((a, res.q))
+                # prefer directions whose straight approach into the canopy is free as well
+                grasp = grasp_pose(likely, centre, m.diameter_m, a.grasp.quaternion_xyzw)
+                line, _ = self.mover.straight(checker, res.q, grasp)
+                if line is not None:
+                    open_lines.append((a, res.q))
+            if not reachable:
                 return AttemptResult(0, False, "reach", "no verified IK for any free approach", unreachable=True)
             move = None
-            for a, q in goals:
+            for a, q in open_lines or reachable:
                 move = self.mover.plan_to(checker, q)
                 if move.ok:
                     target.approach = a
@@ -451,7 +472,8 @@ class Episode:
         target.record.estimated_diameter_m = diameter
         target.record.grade_assigned = grade
         self._mark(target, "detach")
-        placed = self._place(grade, fruit_body)
+        fruit_in_tcp = grasp.rotation().T @ (centre - grasp.position_m)  # where the hand holds the fruit
+        placed = self._place(grade, fruit_body, fruit_in_tcp)
         self._mark(target, "place")
         if not placed.ok:
             self.hand.open(self.sim)
@@ -518,13 +540,14 @@ class Episode:
         w = var_mass / (var_mass + var_vision)
         return float(w * m.diameter_m + (1 - w) * d_mass)
 
-    def _place(self, grade: str, fruit_body: int | None):
+    def _place(self, grade: str, fruit_body: int | None, fruit_in_tcp: np.ndarray):
         from workcell.pick import MoveResult
 
         bin_ = self.scene.bin_for_grade(grade)
         point = bin_.drop_point_m(0.12)
         shoulder = self.robot.link_pose("shoulder_link").position_m
         pose = drop_pose(point, point - shoulder)
+        pose = TcpPose(point - pose.rotation() @ fruit_in_tcp, pose.quaternion_xyzw)  # the fruit over the bin
         allowed = ((fruit_body,) if fruit_body is not None else ()) + self._fruit_touching_robot()
         checker = self.mover.checker(allowed=allowed)
         try:
