@@ -99,9 +99,12 @@ def prepare_worker_process(die_with_parent: bool = False) -> None:
     import sys
 
     # Standard output belongs to the parent's JSON document (``--json -``); native libraries in a
-    # worker (pybullet's EGL plugin, for one) print banners there. Send the worker's fd 1 to stderr.
+    # worker (pybullet's EGL plugin, for one) print banners there, and on stderr (pybullet's build
+    # time). Workers report through the pool, never by printing: send the worker's fd 1 to /dev/null.
     sys.stdout.flush()
-    os.dup2(2, 1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
 
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
