@@ -40,6 +40,7 @@ from workcell.pick import (
     candidate_approaches,
     wrist_reading_n,
 )
+from workcell.planning_world import PlanningWorld
 from workcell.scenario import Scenario, load_scenario
 from workcell.scene import Scene, build
 from workcell.sim import connect
@@ -47,6 +48,9 @@ from workcell.sim import connect
 log = logging.getLogger(__name__)
 
 GRAVITY_M_S2 = 9.81
+PLANNING_CLEARANCE_M = 0.005
+"""Obstacles in the planning world are inflated this much: every planned state keeps the robot 5 mm
+clear of wood, bins and hanging fruit (1 cm made some pre-grasp poses near spurs unreachable)."""
 VISION_DIAMETER_SIGMA_M = 0.0005
 WEIGHING_SIGMA_KG = 0.03
 DENSITY_RELATIVE_SIGMA = 0.04
@@ -172,7 +176,9 @@ class Episode:
         self.settings = perception_settings(self.scenario)
         self.platform_camera = CameraModel.from_config(self.scenario.camera.platform, "camera.platform")
         self.wrist_camera = CameraModel.from_config(self.scenario.camera.wrist, "camera.wrist")
-        self.mover = Mover(self.robot, self.sim, self._obstacles, self.scenario.planner, self.rng, self.clock)
+        self.planning_world = PlanningWorld.from_scene(self.scene, clearance_m=PLANNING_CLEARANCE_M)
+        self.mover = Mover(self.robot, self.sim, self._obstacles, self.scenario.planner, self.rng, self.clock,
+                           world=self.planning_world)
         self.ft_joint = self.robot.joint_index("palm_joint")
         p.enableJointForceTorqueSensor(self.robot.body_id, self.ft_joint, True, physicsClientId=self.client)
         self.records: dict[str, FruitRecord] = {}
@@ -201,6 +207,9 @@ class Episode:
         if self.video is not None:
             self.video.abort()
             self.video = None
+        if getattr(self, "planning_world", None) is not None:
+            self.planning_world.close()
+            self.planning_world = None
         if self.client is not None and p.isConnected(physicsClientId=self.client):
             release_renderer(self.renderer)
             p.disconnect(physicsClientId=self.client)

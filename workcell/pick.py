@@ -74,8 +74,11 @@ class Mover:
     """Plans and executes arm motions on one robot, with the scenario's planner options."""
 
     def __init__(self, robot: Robot, sim: Simulation, obstacle_ids: Callable[[], tuple[int, ...]],
-                 planner_config, rng: np.random.Generator, clock: StageClock) -> None:
+                 planner_config, rng: np.random.Generator, clock: StageClock, world=None) -> None:
+        """``world``: a :class:`workcell.planning_world.PlanningWorld` to check collisions in (static,
+        inflated copies of the obstacles on their own client); None checks in the simulated world."""
         self.robot = robot
+        self.world = world
         self.sim = sim
         self.obstacle_ids = obstacle_ids
         self.cfg = planner_config
@@ -92,7 +95,7 @@ class Mover:
                 margin_m: float = 0.0) -> CollisionChecker:
         """A collision checker for the world as it is now (the hand's current shape is copied)."""
         return CollisionChecker(self.sim.client, self.robot, self.obstacle_ids(), self.disabled_pairs,
-                                allowed, margin_m=margin_m, target=target)
+                                allowed, margin_m=margin_m, target=target, world=self.world)
 
     def ik(self, checker: CollisionChecker, pose: TcpPose, seeds: list[np.ndarray]):
         """A verified, collision-free q for ``pose``: closed-form UR solutions first, then ``seeds``."""
