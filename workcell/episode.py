@@ -452,10 +452,13 @@ class Episode:
         clip = fruit is not None and fruit.detach_method == "clip"
         if clip and fruit.attached:
             self.scene.clip(fruit.id)  # the clipper on the hand cuts the stem while the fingers hold
-        back = TcpPose(grasp.position_m - chosen.approach_world * PULL_BACK_M, grasp.quaternion_xyzw)
         checker = self.mover.checker(allowed=(fruit_body,) if fruit_body is not None else ())
         try:
-            path, why = self.mover.straight(checker, self.robot.arm_q(), back)
+            for pull_m in (PULL_BACK_M, 0.5 * PULL_BACK_M):  # a shorter pull where the full one is blocked
+                back = TcpPose(grasp.position_m - chosen.approach_world * pull_m, grasp.quaternion_xyzw)
+                path, why = self.mover.straight(checker, self.robot.arm_q(), back)
+                if path is not None:
+                    break
         finally:
             checker.close()
         if path is None:
@@ -580,6 +583,8 @@ class Episode:
             checker.close()
         if not move.ok:
             return move
+        if self._fingers_touching() < 2:
+            return MoveResult(False, "the fruit was lost on the way to the bin")
         self.hand.open(self.sim, timeout_s=RELEASE_S)
         self._settle(LANDING_S)
         return MoveResult(True)
