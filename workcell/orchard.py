@@ -199,24 +199,46 @@ def _quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
     return (float(axis[0] * h), float(axis[1] * h), float(axis[2] * h), math.cos(0.5 * angle))
 
 
+MAX_COMPOUND_CHILDREN = 16
+"""pybullet keeps only the first 16 children of a compound collision shape (the rest silently do not
+collide), so a tree's capsules are split into compounds of at most 16, one per link of its body."""
+
+
 def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, float, float]) -> int:
-    """One static body per tree: every trunk, branch and spur segment is a capsule of a compound shape."""
+    """One static body per tree: every trunk, branch and spur segment is a capsule, in compounds of at
+    most 16 (the base and fixed links of one multibody), so that every segment collides."""
     a, b, r = tree.arrays()
     origin = tree.base_m
     mids = (0.5 * (a + b) - origin).tolist()
     lengths = np.linalg.norm(b - a, axis=1)
     quats = [_quat_z_to(bb - aa) for aa, bb in zip(a, b, strict=True)]
-    n = len(r)
-    collision = p.createCollisionShapeArray(
-        shapeTypes=[p.GEOM_CAPSULE] * n, radii=r.tolist(), lengths=lengths.tolist(),
-        collisionFramePositions=mids, collisionFrameOrientations=quats, physicsClientId=client)
-    visual = p.createVisualShapeArray(
-        shapeTypes=[p.GEOM_CAPSULE] * n, radii=r.tolist(), lengths=lengths.tolist(),
-        visualFramePositions=mids, visualFrameOrientations=quats, physicsClientId=client)
-    body = p.createMultiBody(0.0, collision, visual, basePosition=tuple(origin), physicsClientId=client)
-    p.changeVisualShape(body, -1, rgbaColor=(*colour_rgb, 1.0), specularColor=(0.05, 0.05, 0.05),
-                        physicsClientId=client)
-    p.changeDynamics(body, -1, lateralFriction=0.9, physicsClientId=client)
+    chunks = [range(k, min(k + MAX_COMPOUND_CHILDREN, len(r))) for k in range(0, len(r), MAX_COMPOUND_CHILDREN)]
+    shapes = []
+    for idx in chunks:
+        n = len(idx)
+        collision = p.createCollisionShapeArray(
+            shapeTypes=[p.GEOM_CAPSULE] * n, radii=[float(r[i]) for i in idx],
+            lengths=[float(lengths[i]) for i in idx], collisionFramePositions=[mids[i] for i in idx],
+            collisionFrameOrientations=[quats[i] for i in idx], physicsClientId=client)
+        visual = p.createVisualShapeArray(
+            shapeTypes=[p.GEOM_CAPSULE] * n, radii=[float(r[i]) for i in idx],
+            lengths=[float(lengths[i]) for i in idx], visualFramePositions=[mids[i] for i in idx],
+            visualFrameOrientations=[quats[i] for i in idx], physicsClientId=client)
+        shapes.append((collision, visual))
+    extra = shapes[1:]
+    body = p.createMultiBody(
+        0.0, shapes[0][0], shapes[0][1], basePosition=tuple(origin),
+        linkMasses=[0.0] * len(extra), linkCollisionShapeIndices=[c for c, _ in extra],
+        linkVisualShapeIndices=[v for _, v in extra], linkPositions=[(0.0, 0.0, 0.0)] * len(extra),
+        linkOrientations=[(0.0, 0.0, 0.0, 1.0)] * len(extra),
+        linkInertialFramePositions=[(0.0, 0.0, 0.0)] * len(extra),
+        linkInertialFrameOrientations=[(0.0, 0.0, 0.0, 1.0)] * len(extra),
+        linkParentIndices=[0] * len(extra), linkJointTypes=[p.JOINT_FIXED] * len(extra),
+        linkJointAxis=[(0.0, 0.0, 1.0)] * len(extra), physicsClientId=client)
+    for link in range(-1, len(extra)):
+        p.changeVisualShape(body, link, rgbaColor=(*colour_rgb, 1.0), specularColor=(0.05, 0.05, 0.05),
+                            physicsClientId=client)
+        p.changeDynamics(body, link, lateralFriction=0.9, physicsClientId=client)
     return body
 
 
