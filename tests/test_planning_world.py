@@ -1,7 +1,7 @@
 """The planning world (a second DIRECT client with static, inflated copies) on the shipped apple scene.
 
-What it must do: leave the simulated world untouched; copy *all* the wood (the simulated trees keep
-only the first 16 capsules of each compound: tested here, so the day that changes is visible); be at
+What it must do: leave the simulated world untouched; copy *all* the wood (and so must the simulated
+trees: a single compound once kept only its first 16 capsules, tested here); be at
 least as strict as the simulated world; keep valid states ``clearance_m`` from the obstacles; follow
 fruit that sway or are picked; and let the checker keep speaking in simulated body ids.
 """
@@ -61,7 +61,7 @@ def test_the_simulated_world_is_left_untouched(apple):
 
 
 def test_every_wood_segment_is_copied(apple):
-    """A ray across the middle of every wood capsule hits the copy (the simulated compound keeps 16)."""
+    """A ray across the middle of every wood capsule hits the copy, and the simulated tree."""
     client, scene, _, _ = apple
     with PlanningWorld.from_scene(scene, 0.0) as world:
         for tree in scene.trees:
@@ -76,7 +76,7 @@ def test_every_wood_segment_is_copied(apple):
                 hits_world += world.sim_body_of.get(hit) == tree.wood_body_id
                 hits_sim += p.rayTest(*ray, physicsClientId=client)[0][0] == tree.wood_body_id
             assert hits_world == len(r), tree.name
-            assert hits_sim <= len(r)  # the simulated tree may miss capsules beyond 16 (reported to the lead)
+            assert hits_sim == len(r), tree.name  # the simulated tree too (it once kept only 16 capsules)
 
 
 def test_at_least_as_strict_as_the_simulated_world(apple):
