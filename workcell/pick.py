@@ -19,6 +19,7 @@ import pybullet as p
 from planning.ik import solve_ik
 from planning.ompl_planner import plan
 from planning.pybullet_checker import CollisionChecker, TargetAllowance
+from planning.results import PlanFailure
 from planning.timing import time_parameterize
 from planning.ur_ik import nearest_equivalent, ur_ik
 from urdf.generate import UR5E_DH, base_link_from_arm_base
@@ -150,15 +151,35 @@ class Mover:
         out.sort(key=lambda q: float(np.sum(np.abs(q - reference_q)[1:]) + 2.0 * abs(q[0] - reference_q[0])))
         return out
 
-    def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray) -> MoveResult:
+    def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray, escape: bool = True) -> MoveResult:
         start = self.robot.arm_q()
         with self.clock.timed("planning"), checker.session():
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
                           planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, simplify="rope" if self.cfg.simplify else False,
                           seed=int(self.rng.integers(2**31 - 1)), **checker.plan_options())
+        if not result.ok and result.failure is PlanFailure.START_IN_COLLISION and escape:
+            if self.escape(checker):
+                return self.plan_to(checker, goal_q, escape=False)
         if not result.ok:
             return MoveResult(False, f"plan:{result.failure.value}: {result.reason}")
         return self.execute(result.path_q)
+
+    def escape(self, checker: CollisionChecker, distance_m: float = 0.06) -> bool:
+        """Out of a start state the planner calls colliding (a brushed spur, a fruit pressed on the hand,
+        within the planning world's inflation): a short straight move back toward the platform and up,
+        checked only by IK, then the planner gets another go. True when the move was made."""
+        pose = self.robot.tcp_pose()
+        shoulder = self.robot.link_pose("shoulder_link").position_m
+        back = shoulder - pose.position_m
+        back[2] = 0.0
+        norm = float(np.linalg.norm(back))
+        direction = (back / norm if norm > 1e-6 else np.zeros(3)) + np.array([0.0, 0.0, 0.5])
+        target = TcpPose(pose.position_m + distance_m * direction / np.linalg.norm(direction), pose.quaternion_xyzw)
+        path, _ = self.straight(checker, self.robot.arm_q(), target, check=False)
+        if path is None:
+            return False
+        self.execute(path, velocity_scale=0.3)
+        return True
 
     def execute(self, path_q: np.ndarray, *, abort_if: Callable[[], bool] | None = None,
                 velocity_scale: float = 1.0) -> MoveResult:
