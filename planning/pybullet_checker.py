@@ -332,12 +332,17 @@ class CollisionChecker:
 
     @contextlib.contextmanager
     def session(self) -> Iterator[CollisionChecker]:
-        """Keep the twin in place for many checks (a planning call); park it afterwards. No physics inside."""
+        """Keep the twin in place for many checks (a planning call); park it afterwards. No physics inside.
+
+        With a planning world, the world is made active for the session (its contact range set)."""
         if self._session_depth == 0:
             self._place(True)
         self._session_depth += 1
+        active = self.world.active() if self.world is not None and hasattr(self.world, "active") \
+            else contextlib.nullcontext()
         try:
-            yield self
+            with active:
+                yield self
         finally:
             self._session_depth -= 1
             if self._session_depth == 0:

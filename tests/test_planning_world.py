@@ -286,3 +286,32 @@ def test_colliding_leaves_are_copied_as_boxes():
                 scene.fruit_body_ids())
     finally:
         p.disconnect(physicsClientId=client)
+
+
+def test_a_planning_world_leaves_the_simulations_contacts_alone():
+    """Bullet's contact breaking threshold is a process global: building (and using) a planning world
+    must not change how the simulation computes contacts afterwards (the hand's grasp, for one)."""
+    import numpy as np
+    import pybullet as p
+
+    from workcell.grasp_lab import GraspRequest, grasp_trial
+    from workcell.planning_world import PlanningWorld
+    from workcell.scenario import load_scenario
+    from workcell.scene import build
+    from workcell.sim import connect
+
+    request = GraspRequest(4, "sphere", (0.075,), mass_kg=0.2, pull_n=0.0)
+    before = grasp_trial(request)
+    client = connect()
+    try:
+        scene = build(client, load_scenario("apple"), np.random.default_rng(0))
+        world = PlanningWorld.from_scene(scene)
+        with world.active():
+            pass
+        world.close()
+    finally:
+        p.disconnect(physicsClientId=client)
+    after = grasp_trial(request)
+    assert after.closed_settled == before.closed_settled
+    assert after.slip_m == before.slip_m
+    assert after.max_contact_force_n == before.max_contact_force_n

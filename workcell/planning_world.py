@@ -31,6 +31,7 @@ One world per episode; checkers on it are used one at a time (they share the twi
 
 from __future__ import annotations
 
+import contextlib
 import logging
 from collections.abc import Mapping
 from typing import Any
@@ -49,6 +50,9 @@ DEFAULT_CLEARANCE_M = 0.01
 DEFAULT_DISTANCE_RANGE_M = 0.1
 """Bullet reports pairs closer than this with their distance (its contact breaking threshold): the
 checker reads a state's clearance from them and skips that far along a motion (conservative advancement)."""
+
+BULLET_CONTACT_BREAKING_THRESHOLD_M = 0.02
+"""Bullet's default contact breaking threshold (``gContactBreakingThreshold``): what the simulation runs at."""
 
 MAX_COMPOUND_CHILDREN = 16
 """pybullet's createCollisionShapeArray keeps at most 16 children (the rest silently do not collide)."""
@@ -101,6 +105,24 @@ class PlanningWorld:
         self.sim_body_of = dict(sim_body_of)
         self._fruit_spheres = dict(fruit_spheres)  # world sphere id -> (sim body id, Fruit)
         self.refreshes = 0
+        self.distance_range_m = DEFAULT_DISTANCE_RANGE_M
+        self._active_depth = 0
+
+    @contextlib.contextmanager
+    def active(self):
+        """While checks run: Bullet's (process-global) contact breaking threshold at this world's distance
+        range, so checks read clearances; back to the simulation's default afterwards, so that contacts
+        in the simulated world (the hand on a fruit) are never computed with the planning range."""
+        self._active_depth += 1
+        if self._active_depth == 1:
+            p.setPhysicsEngineParameter(contactBreakingThreshold=self.distance_range_m, physicsClientId=self.client)
+        try:
+            yield self
+        finally:
+            self._active_depth -= 1
+            if self._active_depth == 0:
+                p.setPhysicsEngineParameter(contactBreakingThreshold=BULLET_CONTACT_BREAKING_THRESHOLD_M,
+                                            physicsClientId=self.client)
 
     # --- building -------------------------------------------------------------------------------------
 
@@ -149,7 +171,13 @@ class PlanningWorld:
         except Exception:
             p.disconnect(physicsClientId=client)
             raise
+        finally:
+            # Bullet's contact breaking threshold is one global of the process, not of a client: put the
+            # simulation's default back, and raise it again only while checks run (``active()``)
+            p.setPhysicsEngineParameter(contactBreakingThreshold=BULLET_CONTACT_BREAKING_THRESHOLD_M,
+                                        physicsClientId=client)
         world = cls(client, robot, twin, clearance_m, sim_body_of, spheres)
+        world.distance_range_m = float(distance_range_m)
         world.refresh()
         log.debug("planning world: %d obstacle bodies, clearance %.3f m", len(sim_body_of), clearance_m)
         return world
