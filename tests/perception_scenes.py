@@ -15,34 +15,7 @@ from functools import cache
 import numpy as np
 import pybullet as p
 
-
-def _midpoint(vs: list[np.ndarray], midpoints: dict[tuple[int, int], int], a: int, b: int) -> int:
-    key = (min(a, b), max(a, b))
-    if key not in midpoints:
-        m = vs[a] + vs[b]
-        vs.append(m / np.linalg.norm(m))
-        midpoints[key] = len(vs) - 1
-    return midpoints[key]
-
-
-@cache
-def _unit_icosphere(subdivisions: int) -> tuple[np.ndarray, np.ndarray]:
-    t = (1.0 + 5.0**0.5) / 2.0
-    verts = [(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
-             (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)]
-    faces = [(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
-             (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
-             (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)]
-    vs = [np.array(v, dtype=float) / np.linalg.norm(v) for v in verts]
-    for _ in range(subdivisions):
-        midpoints: dict[tuple[int, int], int] = {}
-        new = []
-        for a, b, c in faces:
-            ab, bc, ca = (_midpoint(vs, midpoints, i, j) for i, j in ((a, b), (b, c), (c, a)))
-            new += [(a, ab, ca), (b, bc, ab), (c, ca, bc), (ab, bc, ca)]
-        faces = new
-    return np.array(vs), np.array(faces, dtype=np.int32)
-
+from workcell.fruit import unit_icosphere
 
 _MESH_DIR: list[str] = []
 
@@ -54,7 +27,7 @@ def ellipsoid_obj(semi_axes_m: tuple[float, float, float], subdivisions: int = 4
     One file per size because pybullet caches meshes by file name and then ignores a new ``meshScale``;
     a file at all because the EGL plugin only loads meshes from files, not from vertex lists.
     """
-    unit, faces = _unit_icosphere(subdivisions)
+    unit, faces = unit_icosphere(subdivisions)
     axes = np.asarray(semi_axes_m, dtype=float)
     verts = unit * axes
     normals = unit / axes
