@@ -39,8 +39,13 @@ lint: $(STAMP)
 test: sysdeps $(STAMP) lint
 	$(BIN)/python -m pytest -q
 
+# Throughput benchmarks (minutes to an hour): episodes over seeds with 2 workers, a report per scenario.
 bench: $(STAMP)
-	$(BIN)/python -m benchmarks.run_all
+	mkdir -p $(OUT)
+	for s in apple citrus; do \
+	  $(BIN)/workcell bench $$s --episodes 4 --workers 2 --db $(OUT)/$$s-bench.sqlite --report $(OUT)/$$s-report \
+	    --json $(OUT)/$$s-bench.json || exit $$?; \
+	done
 
 clean:
 	rm -rf $(VENV) $(OUT) .pytest_cache
