@@ -25,10 +25,10 @@ from perception.capture import capture, release_renderer, select_renderer
 from perception.pipeline import Percept, perceive_frame
 from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
-from workcell.commands.perceive import perception_settings, species_priors
 from workcell.contact_monitor import ContactMonitor
 from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose
 from workcell.metrics import FruitRecord, summarize
+from workcell.perception_setup import perception_settings, species_priors
 from workcell.pick import (
     APPROACH_SPEED_SCALE,
     DETACH_SPEED_SCALE,
