@@ -18,12 +18,14 @@ point of the tree's wood, so every stem is attached to something solid.
 from __future__ import annotations
 
 import math
+import tempfile
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 import pybullet as p
 
-from workcell.fruit import MeshFiles
+from workcell.fruit import MeshFiles, unit_icosphere
 from workcell.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
 
 SPUR_RADIUS_M = 0.006
@@ -206,40 +208,108 @@ collide), so a tree's capsules are split into compounds of at most 16, one per l
 
 def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, float, float]) -> int:
     """One static body per tree: every trunk, branch and spur segment is a capsule, in compounds of at
-    most 16 (the base and fixed links of one multibody), so that every segment collides."""
+    most 16 (the base and fixed links of one multibody), so that every segment collides.
+
+    The wood is drawn as visual meshes, one per compound (:func:`wood_mesh`: the same capsules, cut into
+    short rings), not as pybullet capsules: TinyRenderer scans every triangle's bounding box, and a
+    capsule's sides are long thin triangles whose boxes span a diagonal branch's whole extent on screen.
+    Cut into rings of at most :data:`WOOD_RING_SPACING_M`, the citrus wood draws in ~40 ms, not ~250 ms.
+    """
     a, b, r = tree.arrays()
     origin = tree.base_m
     mids = (0.5 * (a + b) - origin).tolist()
     lengths = np.linalg.norm(b - a, axis=1)
     quats = [_quat_z_to(bb - aa) for aa, bb in zip(a, b, strict=True)]
     chunks = [range(k, min(k + MAX_COMPOUND_CHILDREN, len(r))) for k in range(0, len(r), MAX_COMPOUND_CHILDREN)]
-    shapes = []
-    for idx in chunks:
-        n = len(idx)
-        collision = p.createCollisionShapeArray(
-            shapeTypes=[p.GEOM_CAPSULE] * n, radii=[float(r[i]) for i in idx],
+    collisions = [
+        p.createCollisionShapeArray(
+            shapeTypes=[p.GEOM_CAPSULE] * len(idx), radii=[float(r[i]) for i in idx],
             lengths=[float(lengths[i]) for i in idx], collisionFramePositions=[mids[i] for i in idx],
             collisionFrameOrientations=[quats[i] for i in idx], physicsClientId=client)
-        visual = p.createVisualShapeArray(
-            shapeTypes=[p.GEOM_CAPSULE] * n, radii=[float(r[i]) for i in idx],
-            lengths=[float(lengths[i]) for i in idx], visualFramePositions=[mids[i] for i in idx],
-            visualFrameOrientations=[quats[i] for i in idx], physicsClientId=client)
-        shapes.append((collision, visual))
-    extra = shapes[1:]
-    body = p.createMultiBody(
-        0.0, shapes[0][0], shapes[0][1], basePosition=tuple(origin),
-        linkMasses=[0.0] * len(extra), linkCollisionShapeIndices=[c for c, _ in extra],
-        linkVisualShapeIndices=[v for _, v in extra], linkPositions=[(0.0, 0.0, 0.0)] * len(extra),
-        linkOrientations=[(0.0, 0.0, 0.0, 1.0)] * len(extra),
-        linkInertialFramePositions=[(0.0, 0.0, 0.0)] * len(extra),
-        linkInertialFrameOrientations=[(0.0, 0.0, 0.0, 1.0)] * len(extra),
-        linkParentIndices=[0] * len(extra), linkJointTypes=[p.JOINT_FIXED] * len(extra),
-        linkJointAxis=[(0.0, 0.0, 1.0)] * len(extra), physicsClientId=client)
-    for link in range(-1, len(extra)):
-        p.changeVisualShape(body, link, rgbaColor=(*colour_rgb, 1.0), specularColor=(0.05, 0.05, 0.05),
-                            physicsClientId=client)
+        for idx in chunks]
+    with tempfile.TemporaryDirectory(prefix="fruit_workcell_wood_") as folder:
+        # One mesh per compound, on the same link: a link without a visual shape is drawn from its
+        # collision shapes (pybullet's capsules, the slow kind). Unique file names: the EGL plugin caches
+        # meshes by name. Both renderers read a file when its body is created, so the folder can go after.
+        visuals = []
+        for k, idx in enumerate(chunks):
+            sel = np.asarray(idx)
+            path = Path(folder) / f"{tree.name}_wood_{k}.obj"
+            write_obj(path, *wood_mesh(a[sel] - origin, b[sel] - origin, r[sel]))
+            visuals.append(p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=(*colour_rgb, 1.0),
+                                               specularColor=(0.05, 0.05, 0.05), physicsClientId=client))
+        extra = len(chunks) - 1
+        body = p.createMultiBody(
+            0.0, collisions[0], visuals[0], basePosition=tuple(origin),
+            linkMasses=[0.0] * extra, linkCollisionShapeIndices=collisions[1:],
+            linkVisualShapeIndices=visuals[1:], linkPositions=[(0.0, 0.0, 0.0)] * extra,
+            linkOrientations=[(0.0, 0.0, 0.0, 1.0)] * extra,
+            linkInertialFramePositions=[(0.0, 0.0, 0.0)] * extra,
+            linkInertialFrameOrientations=[(0.0, 0.0, 0.0, 1.0)] * extra,
+            linkParentIndices=[0] * extra, linkJointTypes=[p.JOINT_FIXED] * extra,
+            linkJointAxis=[(0.0, 0.0, 1.0)] * extra, physicsClientId=client)
+    for link in range(-1, extra):
         p.changeDynamics(body, link, lateralFriction=0.9, physicsClientId=client)
     return body
+
+
+WOOD_RING_SPACING_M = 0.06
+"""Longest cut along a wood segment's visual mesh (triangles no longer than this draw fast in TinyRenderer)."""
+WOOD_SIDES = 10
+"""Facets around a wood segment (a 10-gon's vertices lie on the capsule, its flats 5 % inside)."""
+
+
+def wood_mesh(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and triangles drawing capsules ``a[i]``-``b[i]`` of radius ``r[i]``.
+
+    Each capsule is an open cylinder cut every :data:`WOOD_RING_SPACING_M` plus an icosahedron at each
+    end for the capsule's hemispherical caps (where segments meet it closes the joint; mostly hidden
+    inside the wood, so 20 faces do: triangles are what TinyRenderer pays for).
+    """
+    ball_v, ball_f = unit_icosphere(0)
+    theta = 2.0 * np.pi * np.arange(WOOD_SIDES) / WOOD_SIDES
+    ring = np.stack([np.cos(theta), np.sin(theta)], axis=1)  # (S, 2)
+    verts, norms, faces = [], [], []
+    count = 0
+    for aa, bb, rr in zip(a, b, r, strict=True):
+        axis = bb - aa
+        length = float(np.linalg.norm(axis))
+        if length > 1e-9:
+            z = axis / length
+            helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+            x = np.cross(helper, z)
+            x /= np.linalg.norm(x)
+            y = np.cross(z, x)
+            radial = ring[:, :1] * x + ring[:, 1:] * y  # (S, 3) unit normals
+            n_cuts = max(1, math.ceil(length / WOOD_RING_SPACING_M))
+            t = np.linspace(0.0, length, n_cuts + 1)
+            v = (aa + t[:, None, None] * z + rr * radial[None]).reshape(-1, 3)
+            verts.append(v)
+            norms.append(np.tile(radial, (n_cuts + 1, 1)))
+            k = np.arange(WOOD_SIDES)
+            k1 = (k + 1) % WOOD_SIDES
+            rows = np.arange(n_cuts)[:, None] * WOOD_SIDES
+            quad_a, quad_b = rows + k, rows + k1  # this ring
+            quad_c, quad_d = quad_a + WOOD_SIDES, quad_b + WOOD_SIDES  # the next ring
+            tris = np.concatenate([np.stack([quad_a, quad_b, quad_d], -1), np.stack([quad_a, quad_d, quad_c], -1)])
+            faces.append(tris.reshape(-1, 3) + count)
+            count += len(v)
+        for end in (aa, bb):
+            verts.append(end + rr * ball_v)
+            norms.append(ball_v)
+            faces.append(ball_f + count)
+            count += len(ball_v)
+    return np.concatenate(verts), np.concatenate(norms), np.concatenate(faces)
+
+
+def write_obj(path: Path, vertices: np.ndarray, normals: np.ndarray, faces: np.ndarray) -> None:
+    """A Wavefront OBJ with per-vertex normals (what both pybullet renderers read)."""
+    with open(path, "w") as out:
+        out.write("# fruit-workcell wood\n")
+        np.savetxt(out, vertices, fmt="v %.5f %.5f %.5f")
+        np.savetxt(out, normals, fmt="vn %.4f %.4f %.4f")
+        f = faces + 1
+        np.savetxt(out, np.repeat(f, 2, axis=1), fmt="f %d//%d %d//%d %d//%d")
 
 
 def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes: MeshFiles) -> list[int]:
