@@ -33,14 +33,7 @@ def trial(request: GraspRequest) -> GraspResult:
     return grasp_trial(request)
 
 
-# Known shortfall (docs/robot.md, issue 2 note): since the grading rack was added to the robot, the 75 mm
-# sphere under the 30 N pull slips 1.6 mm and finger 1 keeps only its distal phalanx on it (still held).
-_ENVELOP_CASES = [pytest.param(c, marks=pytest.mark.xfail(
-    reason="finger 1 keeps one phalanx on the 75 mm sphere under the 30 N pull since the rack", strict=False))
-    if c == "c4-sphere-75" else c for c in ENVELOP]
-
-
-@pytest.mark.parametrize("case", _ENVELOP_CASES)
+@pytest.mark.parametrize("case", list(ENVELOP))
 def test_envelop_holds_against_30_n_pull_with_two_phalanges_on_every_finger(case):
     result = trial(ENVELOP[case])
     assert result.held, result.to_json()
@@ -149,3 +142,16 @@ def test_grasp_command_writes_json(tmp_path):
         assert key in doc
     assert doc["held"] is True
     assert set(doc["contacts"]) == {"finger_1", "finger_2", "finger_3"}
+
+
+# The sizes between the must-show ones and the mass range of apples and oranges (0.15-0.3 kg): the cage
+# must not depend on the diameter falling on a lucky contact order (python -m benchmarks.hand_grasp runs
+# the whole 7 x 4 matrix).
+@pytest.mark.parametrize("diameter_m", [0.065, 0.070, 0.080, 0.085])
+@pytest.mark.parametrize("mass_kg", [0.15, 0.30])
+def test_envelop_between_the_must_show_sizes_and_over_the_fruit_mass_range(diameter_m, mass_kg):
+    result = trial(GraspRequest(4, "sphere", (diameter_m,), mass_kg=mass_kg, pull_n=30.0))
+    assert result.held, result.to_json()
+    assert result.slip_m < 0.01
+    assert all(len(v) >= 2 for v in result.phalanges_touching().values()), result.phalanges_touching()
+    assert result.stable

@@ -103,10 +103,14 @@ class TendonModel:
     reference_lever_m: float = 0.03
     """Grip force ``F`` means tension ``F * lever / r_1``: the force of a finger pressing with its
     proximal phalanx alone, at 30 mm from the joint (about the middle of the proximal pad)."""
-    settle_speed_rad_s: float = 0.05
-    """``close`` has settled once every active joint turns slower than this ..."""
+    settle_tendon_speed_m_s: float = 0.0005
+    """``close`` has settled once every active tendon is wound slower than this (the proximal turning at
+    0.05 rad/s) ..."""
     settle_steps: int = 12
-    """... for this many consecutive physics steps (50 ms at 240 Hz) with every tendon at its cap."""
+    """... for this many consecutive physics steps (50 ms at 240 Hz) with every tendon at its cap. The
+    motor's encoder is all a tendon hand knows (the Robotiq 3F reports "object detected" from its motors
+    alone), so the stall is judged on the tendon, not on the joints: a finger still rolling its middle
+    phalanx off the object while the distal curls (tendon length constant) has stalled for the motor."""
 
 
 class PhalanxContact(NamedTuple):
@@ -133,10 +137,22 @@ PAD_LATERAL_FRICTION = 1.0
 PAD_SPINNING_FRICTION = 0.005
 PAD_ROLLING_FRICTION = 0.001
 PALM_LATERAL_FRICTION = 0.8
+# The pads are a few millimetres of rubber, not rigid: contact stiffness of a ~3 mm silicone layer
+# (E ~ 1 MPa) under a fruit-sized sphere at a few newtons, k = E A / t ~ 2e4 N/m (0.25 mm at 5 N), with
+# damping near 0.6 of critical for a phalanx's reflected mass (~0.06 kg). A rigid three-finger cage with
+# nine contacts is statically indeterminate: which phalanx carries the load was decided by the order the
+# solver visited the contacts (adding links elsewhere on the robot changed the grasps). With compliant
+# pads each contact's force follows its own deflection, so the share is set by the geometry.
+PAD_CONTACT_STIFFNESS_N_M = 2.0e4
+PAD_CONTACT_DAMPING_N_S_M = 40.0
 STOP_APPROACH_GAIN_1_S = 60.0  # speed target = gain * distance to the stop, capped by the speed limit
 STOP_BAND_RAD = math.radians(0.5)
 JOINT_ARMATURE_KG_M2 = 1e-4
-HOLD_BACKLASH_RAD = math.radians(0.3)  # a held joint may give this much before its lock bears
+# A held joint may give this much before its lock bears: a worm drive's backlash (a few arcmin). It must
+# stay below what unloads a pad: under a pull the distal pads carry the object and their reaction opens
+# the proximal joint against the tendon; 0.3 deg of give let the proximal pad (0.25 mm deflected at 5 N)
+# lift off the sphere, 0.1 deg (0.07 mm at the pad) keeps it pressed.
+HOLD_BACKLASH_RAD = math.radians(0.1)
 RATCHET_STEP_RAD = math.radians(0.1)
 PINCH_STOP_RAD = math.radians(1.5)  # the middle's pinch stop sits this far inside its straight limit
 STRAIGHT_RAD = 0.0  # the middle and distal joints' straight stop outside the pinch linkage
@@ -223,6 +239,8 @@ class Hand:
             p.changeDynamics(self.body_id, j, lateralFriction=PAD_LATERAL_FRICTION,
                              spinningFriction=PAD_SPINNING_FRICTION, rollingFriction=PAD_ROLLING_FRICTION,
                              physicsClientId=self.client)
+            p.changeDynamics(self.body_id, j, contactStiffness=PAD_CONTACT_STIFFNESS_N_M,
+                             contactDamping=PAD_CONTACT_DAMPING_N_S_M, physicsClientId=self.client)
         p.changeDynamics(self.body_id, self.palm_link, lateralFriction=PALM_LATERAL_FRICTION,
                          physicsClientId=self.client)
 
@@ -279,8 +297,8 @@ class Hand:
     def close(self, force_n: float, sim: Simulation, timeout_s: float = 1.0) -> GraspState:
         """Wind the active fingers' tendons up to grip ``force_n``, wait until the fingers rest, then hold.
 
-        Settled means: every active finger's tendon is at its cap (the motor has stalled on the object)
-        and no finger joint has turned faster than ``settle_speed_rad_s`` for ``settle_steps`` steps.
+        Settled means: every active finger's tendon is at its cap and wound slower than
+        ``settle_tendon_speed_m_s`` (the motor has stalled on the object) for ``settle_steps`` steps.
         From then on (and after a timeout too) each joint is held where it stopped against opening, as
         the self-locking worm drives of the BH8 and the Robotiq 3F hold a grasp without power; the
         tendon keeps squeezing with the capped tension.
@@ -311,8 +329,9 @@ class Hand:
         quiet_steps = [0]
 
         def settled() -> bool:
-            states = p.getJointStates(self.body_id, active, physicsClientId=self.client)
-            slow = max(abs(s[1]) for s in states) < model.settle_speed_rad_s
+            speeds = np.array([s[1] for s in p.getJointStates(self.body_id, active, physicsClientId=self.client)])
+            tendon_speeds = speeds.reshape(-1, 3) @ np.asarray(arms)
+            slow = float(np.max(np.abs(tendon_speeds))) < model.settle_tendon_speed_m_s
             stalled = all(d.tension_n >= 0.98 * d.tension_cap_n for d in self._drives.values() if d.closing)
             quiet_steps[0] = quiet_steps[0] + 1 if slow and stalled else 0
             return quiet_steps[0] >= model.settle_steps
