@@ -72,27 +72,42 @@ def recheck_path(
     return PathCheck(ok=True, checks=checks)
 
 
+COARSE_PARTS = 16
+"""The re-check splits a stretch whose TCP ends are more than this many steps apart into parts of about this
+many steps first, measures their ends, then splits each part by its own chord (see :func:`recheck_path_tcp`)."""
+
+
 def recheck_path_tcp(
     path_q: np.ndarray,
     is_valid: ValidityFn,
     tcp_position_m: Callable[[np.ndarray], np.ndarray],
     tcp_step_m: float = 0.005,
     max_depth: int = 16,
+    coarse_parts: int = COARSE_PARTS,
 ) -> PathCheck:
     """Check a path so that consecutive checked states put the TCP at most ``tcp_step_m`` apart.
 
-    Each segment is first split evenly by its TCP chord (``ceil(chord / tcp_step_m)`` parts, checked in
-    bisection order so a collision shows early), then any part whose ends are still farther apart than
-    ``tcp_step_m`` (the TCP moves on an arc) is bisected on the measured TCP positions (FK). It costs
-    about ``TCP path length / tcp_step_m`` checks, rather than the worst-case lever-arm bound of
-    :func:`recheck_path` or the up-to-2x of pure bisection. ``tcp_position_m`` is asked right after the
-    state was checked (a checker can answer from the same pass).
+    Every waypoint is checked, then each stretch between checked states whose TCP positions (measured,
+    by FK) are more than ``tcp_step_m`` apart is split evenly in joint space: into ``ceil(chord /
+    tcp_step_m)`` parts when that is at most ``coarse_parts``, else into parts of about ``coarse_parts``
+    steps; the new states are checked (in bisection order, so a collision shows early), their TCP
+    measured, and every part still longer than ``tcp_step_m`` is split again the same way. A stretch is
+    done only when its measured ends are within ``tcp_step_m``, so the guarantee holds whatever the arc.
+
+    Why the coarse level: the TCP moves on an arc, longer than the chord of a long joint-space segment
+    (a shortcut), so splitting the whole segment by its chord leaves most parts just over the step, and
+    bisecting those doubles them (measured on the apple reach paths: 1.46x the arc length / step). Parts
+    of ``coarse_parts`` steps are nearly straight, so their chords predict their arcs: ~1.06x, a quarter
+    fewer checks for the same guarantee. ``tcp_position_m`` is asked right after the state was checked (a
+    checker can answer from the same pass). A stretch still too long after ``max_depth`` splits fails.
     """
     from planning.ompl_planner import bisection_fractions
 
     path_q = np.asarray(path_q, dtype=float)
     if len(path_q) == 0:
         return PathCheck(ok=False, checks=0)
+    if coarse_parts < 2:
+        raise ValueError(f"coarse_parts must be at least 2, got {coarse_parts!r}")
     checks = 0
 
     def check(q: np.ndarray) -> np.ndarray | None:
@@ -109,24 +124,22 @@ def recheck_path_tcp(
         pb = check(b)
         if pb is None:
             return PathCheck(False, checks, b.copy(), i)
-        n = max(1, math.ceil(float(np.linalg.norm(pb - pa)) / tcp_step_m))
-        qs = [a + (b - a) * (k / n) for k in range(n + 1)]
-        ps: list[np.ndarray | None] = [pa] + [None] * (n - 1) + [pb]
-        for f in bisection_fractions(n) if n > 1 else ():
-            k = int(round(f * n))
-            ps[k] = check(qs[k])
-            if ps[k] is None:
-                return PathCheck(False, checks, qs[k].copy(), i)
-        stack = [(qs[k], ps[k], qs[k + 1], ps[k + 1], 0) for k in range(n - 1, -1, -1)]
+        stack = [(a, pa, b, pb, 0)]
         while stack:
             qa, pa_, qb, pb_, depth = stack.pop()
-            if np.linalg.norm(pb_ - pa_) <= tcp_step_m or depth >= max_depth:
+            steps = math.ceil(float(np.linalg.norm(pb_ - pa_)) / tcp_step_m)
+            if steps <= 1:
                 continue
-            qm = 0.5 * (qa + qb)
-            pm = check(qm)
-            if pm is None:
-                return PathCheck(False, checks, qm, i)
-            stack.append((qm, pm, qb, pb_, depth + 1))
-            stack.append((qa, pa_, qm, pm, depth + 1))
+            if depth >= max_depth:
+                return PathCheck(False, checks, qa.copy(), i)
+            parts = steps if steps <= coarse_parts else math.ceil(steps / coarse_parts)
+            qs = [qa + (qb - qa) * (k / parts) for k in range(parts + 1)]
+            ps: list[np.ndarray | None] = [pa_] + [None] * (parts - 1) + [pb_]
+            for f in bisection_fractions(parts):
+                k = int(round(f * parts))
+                ps[k] = check(qs[k])
+                if ps[k] is None:
+                    return PathCheck(False, checks, qs[k].copy(), i)
+            stack.extend((qs[k], ps[k], qs[k + 1], ps[k + 1], depth + 1) for k in range(parts - 1, -1, -1))
         pa = pb
     return PathCheck(True, checks)

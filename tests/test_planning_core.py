@@ -224,3 +224,53 @@ def test_same_seed_same_path_in_another_process():
     digest, checks = done.stdout.split()
     assert digest == hashlib.sha256(here.path_q.tobytes()).hexdigest()
     assert int(checks) == here.validity_checks
+
+
+def _planar_tcp(q: np.ndarray) -> np.ndarray:
+    """TCP of a planar two-link arm (1 m and 0.5 m links): it moves on arcs, never on the chord."""
+    return np.array([np.cos(q[0]) + 0.5 * np.cos(q[0] + q[1]), np.sin(q[0]) + 0.5 * np.sin(q[0] + q[1]), 0.0])
+
+
+def _along_path(path: np.ndarray, q: np.ndarray) -> float:
+    """The path parameter (segment index + fraction) of a state lying on the polyline ``path``."""
+    for i, (a, b) in enumerate(zip(path[:-1], path[1:], strict=True)):
+        t = float(np.dot(q - a, b - a) / np.dot(b - a, b - a))
+        if -1e-12 <= t <= 1 + 1e-12 and np.linalg.norm(a + (b - a) * t - q) < 1e-9:
+            return i + t
+    raise AssertionError(f"{q} is not on the path")
+
+
+@pytest.mark.parametrize("step_m", [0.005, 0.02])
+def test_tcp_recheck_leaves_no_gap_longer_than_the_step(step_m):
+    """Ordered along the path, consecutive checked states put the TCP at most one step apart, even on long
+    segments whose TCP arc is far from the chord; and it costs close to arc length / step checks."""
+    from planning import recheck_path_tcp
+
+    path = np.array([[0.0, 0.0], [2.5, -1.0], [2.6, 1.5], [2.6, 1.5 + 1e-4]])
+    checked: list[np.ndarray] = []
+
+    def valid(q: np.ndarray) -> bool:
+        checked.append(np.array(q))
+        return True
+
+    result = recheck_path_tcp(path, valid, _planar_tcp, step_m)
+    assert result.ok and result.checks == len(checked)
+    order = sorted(checked, key=lambda q: _along_path(path, q))
+    gaps = [np.linalg.norm(_planar_tcp(b) - _planar_tcp(a)) for a, b in zip(order[:-1], order[1:], strict=True)]
+    assert max(gaps) <= step_m + 1e-12
+    dense = [_planar_tcp(a + (b - a) * t) for a, b in zip(path[:-1], path[1:], strict=True)
+             for t in np.linspace(0.0, 1.0, 4001)]
+    arc_m = float(np.sum(np.linalg.norm(np.diff(dense, axis=0), axis=1)))
+    assert result.checks <= 1.25 * arc_m / step_m + len(path)
+
+
+def test_tcp_recheck_finds_a_collision_inside_a_long_segment():
+    from planning import recheck_path_tcp
+
+    path = np.array([[0.0, 0.0], [2.5, -1.0]])
+    bad = path[0] + 0.48 * (path[1] - path[0])  # a blocked spot on the way: 6 mm across, wider than a step
+
+    result = recheck_path_tcp(path, lambda q: np.linalg.norm(_planar_tcp(q) - _planar_tcp(bad)) > 0.003,
+                              _planar_tcp, 0.005)
+    assert not result.ok and result.segment_index == 0
+    assert np.linalg.norm(_planar_tcp(result.first_invalid_q) - _planar_tcp(bad)) <= 0.003

@@ -47,12 +47,15 @@ log = logging.getLogger(__name__)
 DEFAULT_CLEARANCE_M = 0.01
 """Obstacle inflation: planned states keep robot points this far from obstacles (the 1 cm margin)."""
 
-DEFAULT_DISTANCE_RANGE_M = 0.1
-"""Bullet reports pairs closer than this with their distance (its contact breaking threshold): the
-checker reads a state's clearance from them and skips that far along a motion (conservative advancement)."""
-
 BULLET_CONTACT_BREAKING_THRESHOLD_M = 0.02
 """Bullet's default contact breaking threshold (``gContactBreakingThreshold``): what the simulation runs at."""
+
+DEFAULT_DISTANCE_RANGE_M = BULLET_CONTACT_BREAKING_THRESHOLD_M
+"""The contact breaking threshold while checks run: Bullet pads every bounding box by it and reports pairs
+closer than it. The checker counts penetrations only (the clearance is in the inflated geometry), so a
+larger range only costs: at 0.1 m a check took ~2x as long (more broadphase pairs, more near points)
+for the same verdicts; 0 loses penetrations (measured: 1,041 vs 958 of 1,200 states on reach motions
+judged valid). The simulation's own value is both safe and cheap, and leaves the process global alone."""
 
 MAX_COMPOUND_CHILDREN = 16
 """pybullet's createCollisionShapeArray keeps at most 16 children (the rest silently do not collide)."""
