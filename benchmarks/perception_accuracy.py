@@ -192,6 +192,7 @@ def run_scene(scenario, seed, renderer_name):
                 truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space)
                 records.append(dict(
                     visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
+                    d_true=f.true_diameter_m, species=f.species, seed=seed,
                     pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),
                     grade_true=scenario.grade_of(f.true_diameter_m), grade_est=scenario.grade_of(m.diameter_m),
                     free_est=m.free_space, free_true=any(truth_free.values()), species_ok=m.species == f.species,
@@ -248,18 +249,20 @@ def main(argv=None) -> int:
     ap.add_argument("--source", choices=("scene", "synthetic"), default="scene",
                     help="the shipped orchard scenes (default) or the old synthetic canopy patch")
     ap.add_argument("--renderers", default="tiny,egl", help="comma-separated; accuracy is reported per renderer")
+    ap.add_argument("--scenarios", default="apple,citrus", help="comma-separated shipped scenario names")
+    ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args(argv)
     if args.source == "synthetic":
         return main_synthetic(args)
     renderers = [r for r in args.renderers.split(",") if r]
     report = {}
-    for name in ("apple", "citrus"):
+    for name in [s for s in args.scenarios.split(",") if s]:
         scenario = load_scenario(name)
         report[name] = {}
         for ren in renderers:
             records, truth, fps, timing, surveys = [], [], 0, [], []
-            for seed in range(args.seeds):
+            for seed in range(args.first_seed, args.first_seed + args.seeds):
                 r, t, f, tm, sv = run_scene(scenario, seed, ren)
                 records += r
                 truth += t

@@ -11,6 +11,7 @@ import logging
 import pkgutil
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 import pybullet as p
 
@@ -91,7 +92,7 @@ def _render(client: int, camera: CameraModel, world_from_camera: np.ndarray, ren
         physicsClientId=client,
     )
     h, w = camera.height_px, camera.width_px
-    rgb = np.ascontiguousarray(np.reshape(np.asarray(rgba, dtype=np.uint8), (h, w, 4))[:, :, :3])
+    rgb = cv2.cvtColor(np.reshape(np.asarray(rgba, dtype=np.uint8), (h, w, 4)), cv2.COLOR_RGBA2RGB)
     frame = Frame(
         rgb=rgb,
         depth_m=camera.metric_depth(np.reshape(np.asarray(depth, dtype=np.float32), (h, w))),

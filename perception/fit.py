@@ -287,9 +287,27 @@ def _sampson_batch(q, w, c, rot, a):
 
 def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotations0: np.ndarray,
                    semi_axes0: np.ndarray, max_points: int = 160, iterations: int = 20,
-                   tolerance_m: float = 1e-7) -> list[EllipsoidFit | None]:
+                   tolerance_m: float = 1e-7, hanging: bool = False, equatorial_ratio_min: float | None = None,
+                   ratio_sigma: float = 0.01, noise_m: float = 2e-4,
+                   huber_m: float | None = 5e-4) -> list[EllipsoidFit | None]:
     """:func:`fit_ellipsoid` for many fruit at once (same residual, parameters, trust region and stopping
-    rule; each fruit keeps its own damping and stops on its own). None where a fit degenerates."""
+    rule; each fruit keeps its own damping and stops on its own). None where a fit degenerates.
+
+    ``hanging``: the third axis of each ``rotations0`` stays put (a fruit hangs on its stem, polar axis
+    vertical) and the fit turns the ellipsoid only about it (yaw): 7 parameters, not 9.
+
+    ``equatorial_ratio_min``: a prior that the first two semi-axes (the equatorial ones when hanging)
+    are no more out of round than this ratio: free inside it (no bias for a truly out-of-round fruit),
+    beyond it a penalty ``(|log(a0 / a1)| - log(1 / ratio_min)) / ratio_sigma``, weighted like the
+    whole point set at ``noise_m`` RMS. A camera sees a fruit's near cap only, and the cap barely fixes
+    the semi-axis along the line of sight (it trades against the centre's depth): a free fit of a
+    lemon seen from the side sometimes settled 20-35 mm too wide that way at sub-millimetre RMS.
+
+    ``huber_m``: Huber weights (iteratively reweighted within each LM step), so that a few pixels that
+    are not the fruit's skin (its stem, which is nearly the colour of a lemon, a leaf's rim) cannot
+    inflate the fit: ten stem pixels of a thousand, 10 mm off the surface, made a 54 mm lemon fit 87 mm
+    wide in plain least squares. ``rms_m`` is then over the inliers (within 3 ``huber_m``). None: plain.
+    """
     if not point_sets:
         return []
     q_all, w_all, means = _pad(point_sets, max_points)
@@ -298,35 +316,67 @@ def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotati
     rot = np.array(rotations0, dtype=float).reshape(f, 3, 3).copy()
     log_a = np.log(np.asarray(semi_axes0, dtype=float).reshape(f, 3))
     a = np.exp(log_a)
-    res, *_ = _sampson_batch(q_all, w_all, c, rot, a)
-    cost = (res * res).sum(axis=1)
+    free = np.array([0, 1, 2, 5, 6, 7, 8]) if hanging else np.arange(9)
+    n_free = len(free)
+    # The prior as one extra residual per fruit, zero while the equatorial axes are within the ratio.
+    k_prior = (np.zeros(f) if equatorial_ratio_min is None
+               else np.sqrt(w_all.sum(axis=1)) * noise_m / float(ratio_sigma))
+    slack = 0.0 if equatorial_ratio_min is None else -math.log(float(equatorial_ratio_min))
+
+    def prior_residual(log_axes: np.ndarray, k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The residual and its derivative by log a0 (minus that by log a1)."""
+        gap = log_axes[:, 0] - log_axes[:, 1]
+        beyond = np.abs(gap) > slack
+        return k * np.sign(gap) * np.maximum(np.abs(gap) - slack, 0.0), np.where(beyond, k, 0.0)
+
+    def robust_scale(res: np.ndarray) -> np.ndarray:
+        """sqrt of the Huber weights of the residuals (1 without ``huber_m``)."""
+        if huber_m is None:
+            return np.ones_like(res)
+        return np.sqrt(np.minimum(1.0, huber_m / np.maximum(np.abs(res), 1e-12)))
+
+    cost = np.full(f, np.inf)
     lam = np.full(f, 1e-3)
     active = np.ones(f, dtype=bool)
-    diag_idx = np.arange(9)
+    diag_idx = np.arange(n_free)
+    i6, i7 = int(np.nonzero(free == 6)[0][0]), int(np.nonzero(free == 7)[0][0])
     for _ in range(iterations):
         idx = np.nonzero(active)[0]
         if len(idx) == 0:
             break
-        q, w = q_all[idx], w_all[idx]
+        q, w, k = q_all[idx], w_all[idx], k_prior[idx]
         ci, roti, ai = c[idx], rot[idx], a[idx]
         res, v, local, la, rho, g = _sampson_batch(q, w, ci, roti, ai)
+        s = robust_scale(res)  # the weights stay fixed through this step's trial, so costs compare
+        res = res * s
+        cost[idx] = (res * res).sum(axis=1) + prior_residual(log_a[idx], k)[0] ** 2
         u_a = la / rho[..., None]
-        scale = (w / g)[..., None]
+        scale = (s * w / g)[..., None]
         jac = np.empty(q.shape[:2] + (9,))
         jac[..., 0:3] = -(u_a @ roti.transpose(0, 2, 1))
         jac[..., 3:6] = np.cross(u_a, v)
         jac[..., 6:9] = -(local * local) / rho[..., None]
         jac *= scale
+        if hanging:
+            jac = jac[..., free]
         jt = jac.transpose(0, 2, 1)
         h = jt @ jac
         grad = (jt @ res[..., None])[..., 0]
+        r_prior, d_prior = prior_residual(log_a[idx], k)
+        h[:, i6, i6] += d_prior * d_prior
+        h[:, i7, i7] += d_prior * d_prior
+        h[:, i6, i7] -= d_prior * d_prior
+        h[:, i7, i6] -= d_prior * d_prior
+        grad[:, i6] += d_prior * r_prior
+        grad[:, i7] -= d_prior * r_prior
         hd = h.copy()
         hd[:, diag_idx, diag_idx] += lam[idx, None] * (h[:, diag_idx, diag_idx] + 1e-12)
         try:
-            step = -np.linalg.solve(hd, grad[..., None])[..., 0]
+            step_free = -np.linalg.solve(hd, grad[..., None])[..., 0]
         except np.linalg.LinAlgError:
-            step = np.stack([-np.linalg.lstsq(hd[k], grad[k], rcond=None)[0] for k in range(len(idx))])
-        step = np.where(np.isfinite(step), step, 0.0)
+            step_free = np.stack([-np.linalg.lstsq(hd[j], grad[j], rcond=None)[0] for j in range(len(idx))])
+        step = np.zeros((len(idx), 9))
+        step[:, free] = np.where(np.isfinite(step_free), step_free, 0.0)
         turn = np.sqrt((step[:, 3:6] ** 2).sum(axis=1))
         step[:, 3:6] *= np.minimum(1.0, 0.25 / np.maximum(turn, 1e-12))[:, None]
         np.clip(step[:, 6:9], -0.1, 0.1, out=step[:, 6:9])
@@ -335,7 +385,8 @@ def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotati
         log_a_new = log_a[idx] + step[:, 6:9]
         a_new = np.exp(log_a_new)
         trial, *_ = _sampson_batch(q, w, c_new, rot_new, a_new)
-        new_cost = (trial * trial).sum(axis=1)
+        trial = trial * s
+        new_cost = (trial * trial).sum(axis=1) + prior_residual(log_a_new, k)[0] ** 2
         small = (np.abs(step[:, :6]).max(axis=1) < tolerance_m) & (np.abs(step[:, 6:] * a_new).max(axis=1)
                                                                    < tolerance_m)
         better = new_cost < cost[idx]
@@ -356,7 +407,7 @@ def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotati
         lam[idx] = np.where(better, np.maximum(lam[idx] / 5.0, 1e-9), lam[idx] * 10.0)
         active[idx[converged | (lam[idx] > 1e8)]] = False
     res, *_ = _sampson_batch(q_all, w_all, c, rot, a)
-    n = w_all.sum(axis=1)
-    rms = np.sqrt((res * res).sum(axis=1) / n)
+    inlier = (w_all > 0) & ((np.abs(res) <= 3.0 * huber_m) if huber_m is not None else True)
+    rms = np.sqrt((res * res * inlier).sum(axis=1) / np.maximum(inlier.sum(axis=1), 1))
     return [EllipsoidFit(c[i] + means[i], rot[i], a[i], float(rms[i])) if np.all(np.isfinite(a[i])) and
             np.all(np.isfinite(c[i])) else None for i in range(f)]

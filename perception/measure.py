@@ -37,6 +37,15 @@ class MeasureSettings:
     only 2-4x better than a plane; fruit caps, even 15 % visible, 9x and more (the rendered shipped scenes)."""
     size_margin: float = 0.25
     """A diameter beyond the species' range by more than this fraction is flagged size_outside_prior."""
+    stem_width_px: int = 3
+    """Rows at the top of a blob no wider than this (or a fifth of the blob) are its stem, not its skin
+    (a stem is nearly a lemon's colour); they are left out of the shape fit."""
+    hanging_fit: bool = True
+    """Fruit hang on their stems: the fitted ellipsoid's polar axis stays vertical and only turns about
+    it (see :func:`perception.fit.fit_ellipsoids`). False fits a freely turned ellipsoid."""
+    equatorial_ratio_min: float | None = 0.85
+    """Fitted equatorial axes more out of round than this are penalised (shipped fruit are 0.92-1.0; the
+    line of sight's semi-axis is otherwise barely fixed by a visible cap). None: no such prior."""
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
 
 
@@ -61,7 +70,7 @@ def measure_all(detections: list[Detection], frame: Frame, priors: tuple[Species
         if not any(p.name == det.species for p in priors):
             out[i] = MeasurementError(f"no prior for species {det.species!r}")
             continue
-        rows, cols = det.pixels()
+        rows, cols = _skin_pixels(det, settings.stem_width_px)
         if len(rows) < settings.min_points:
             out[i] = MeasurementError(f"only {len(rows)} surface points")
             continue
@@ -83,7 +92,8 @@ def measure_all(detections: list[Detection], frame: Frame, priors: tuple[Species
         [points[k] for k in fit_index], [spheres[k] for k in fit_index],
         np.repeat(hanging[None], len(fit_index), axis=0),
         np.array([[spheres[k].radius_m, spheres[k].radius_m,
-                   spheres[k].radius_m * aspects[detections[keep[k]].species]] for k in fit_index]).reshape(-1, 3))
+                   spheres[k].radius_m * aspects[detections[keep[k]].species]] for k in fit_index]).reshape(-1, 3),
+        hanging=settings.hanging_fit, equatorial_ratio_min=settings.equatorial_ratio_min)
     if cloud is None and fit_index:
         cloud = FrameCloud(frame, settings.free_space)
     for k, ell in zip(fit_index, ellipsoids, strict=True):
@@ -151,6 +161,17 @@ def _finish(detection: Detection, frame: Frame, priors, settings: MeasureSetting
         fit_rms_m=float(rms),
         flags=tuple(flags),
     )
+
+
+def _skin_pixels(detection: Detection, stem_width_px: int) -> tuple[np.ndarray, np.ndarray]:
+    """The blob's pixels without the stem rising from its top: leading rows (from the top of the image,
+    which the platform and wrist cameras hold level) that are no wider than ``stem_width_px`` or a fifth
+    of the blob's widest row. A fruit's own apex rows are wider: a 15 px disc is 11 px wide one row down."""
+    widths = detection.mask.sum(axis=1)
+    narrow = widths <= max(stem_width_px, 0.2 * float(widths.max(initial=0)))
+    first = int(np.argmin(narrow)) if not narrow.all() else 0
+    rows, cols = np.nonzero(detection.mask[first:])
+    return rows + first + detection.bbox_px[1], cols + detection.bbox_px[0]
 
 
 def _plane_rms_m(points: np.ndarray) -> float:

@@ -60,8 +60,11 @@ def test_metric_depth_inverts_the_opengl_depth_buffer():
     cam = CameraModel(8, 6, 50.0, 0.1, 10.0)
     z = np.array([0.1, 0.5, 1.0, 3.3, 9.9])
     n, f = cam.near_m, cam.far_m
-    buffer = (f * (z - n)) / (z * (f - n))  # what OpenGL stores for eye depth z
-    assert np.allclose(cam.metric_depth(buffer[None]), z, rtol=1e-6)
+    buffer = ((f * (z - n)) / (z * (f - n))).astype(np.float32)  # what OpenGL stores (float32) for eye depth z
+    # The float32 buffer itself holds depth to ~1e-6 relative here (its step near 1 is 6e-8, times z / near);
+    # the float32 conversion adds no more than that again: 1e-5 is 10 um at 1 m.
+    assert np.allclose(cam.metric_depth(buffer[None]), z, rtol=1e-5)
+    assert cam.metric_depth(buffer[None]).dtype == np.float32
     assert np.isinf(cam.metric_depth(np.array([[1.0]]))).all()
 
 

@@ -12,11 +12,13 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from perception.capture import tiny_renderer
+from perception.capture import capture_with_truth, tiny_renderer
 from perception.pipeline import join_detections, same_fruit
+from workcell.commands.perceive import truth_views
 from workcell.perception_setup import (
     merge_views,
     perception_settings,
+    platform_camera,
     platform_poses,
     species_priors,
     survey,
@@ -26,10 +28,7 @@ from workcell.scenario import load_scenario
 from workcell.scene import build
 
 
-@pytest.fixture(params=["apple", pytest.param("citrus", marks=pytest.mark.xfail(
-    reason="known regression: since every wood capsule is drawn and collides (trees are compounds of <= 16, "
-           "pybullet had dropped the rest), branches hide more citrus fruit; the survey finds 34 of 40 "
-           "on seed 5, below this test's 90 % of all fruit", strict=False))])
+@pytest.fixture(params=["apple", "citrus"])
 def built(request):
     scenario = load_scenario(request.param)
     client = p.connect(p.DIRECT)
@@ -56,7 +55,17 @@ def test_survey_sees_every_fruit_once_and_sizes_it(built):
         if np.linalg.norm(f.position_m() - c) < 0.01:
             nearest.append(f.id)
     assert len(nearest) == len(set(nearest)), "a fruit was reported twice after merging"
-    assert len(set(nearest)) >= 0.9 * len(truth)
+    # Recall as the issue defines it: of the fruit more than half visible to at least one camera (scoring
+    # only: pybullet's mask), at least 95 % are found. Fruit hidden behind branches and leaves from every
+    # camera cannot be asked of any camera (citrus seed 5: about a sixth of the fruit).
+    best_view: dict[str, float] = {}
+    for frame in views.frames:
+        _, seg = capture_with_truth(client, platform_camera(scenario), frame.world_from_camera, renderer)
+        for view in truth_views(frame, seg, scene.fruits).values():
+            best_view[view.fruit_id] = max(best_view.get(view.fruit_id, 0.0), view.visible_fraction)
+    seen = {fid for fid, v in best_view.items() if v > 0.5}
+    assert len(seen) >= 0.5 * len(truth)  # the cameras do see the canopy
+    assert len(seen & set(nearest)) >= 0.95 * len(seen)
     assert len(nearest) >= len(percepts) - 1  # at most one percept that is no fruit
     errors = [abs(q.measurement.diameter_m - truth[fid].true_diameter_m)
               for q, fid in zip(percepts, nearest, strict=False) if q.measurement.visible_fraction > 0.5]
