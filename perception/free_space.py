@@ -4,8 +4,10 @@ The open hand comes toward the fruit along one approach direction and needs a cl
 ``hand_radius_m`` about the line through the fruit centre, from the fruit's equatorial plane (where the
 fingers close) out to ``approach_length_m`` (fingers plus palm). Any seen surface point inside that
 cylinder that is not the fruit itself blocks the direction. Approach directions all face the camera's
-side of the canopy (straight in, and tilted 45 degrees up, down, left and right): the robot works
-from the aisle, and that is also the side the camera sees, so no verdict rests on unseen space.
+side of the canopy (straight in, and rings of eight directions tilted 25, 45 and 65 degrees from it):
+the robot works from the aisle, and that is also the side the camera sees, so no verdict rests on
+unseen space. In a dense canopy the gap a hand can pass through is often off the five textbook
+directions (in, up, down, left, right): 25 directions leave a third as many fruit without one.
 """
 
 from __future__ import annotations
@@ -27,8 +29,10 @@ class FreeSpaceSettings:
     """Radius of the open hand around its approach axis (fingers spread)."""
     approach_length_m: float = 0.18
     """How far from the fruit centre the hand must pass freely (finger length plus palm)."""
-    tilt_deg: float = 45.0
-    """Tilt of the four off-axis approach directions from the straight-in one."""
+    tilts_deg: tuple[float, ...] = (25.0, 45.0, 65.0)
+    """Tilts of the rings of off-axis approach directions from the straight-in one."""
+    azimuth_count: int = 8
+    """Directions per ring, evenly spaced about the straight-in one, starting straight up."""
     ignore_leaves: bool = False
     """Treat leaf-coloured points as pushable foliage rather than as obstacles."""
     leaf_colour_rgb: tuple[float, float, float] = (0.16, 0.42, 0.12)
@@ -42,24 +46,33 @@ class FreeSpaceSettings:
     """How far above the fruit's top its own stem can reach (longest stems are ~30 mm)."""
 
 
+AZIMUTH_NAMES = ("up", "up_left", "left", "down_left", "down", "down_right", "right", "up_right")
+
+
 def approach_directions(centre_world: np.ndarray, camera_position_world: np.ndarray,
-                        tilt_deg: float) -> list[tuple[str, np.ndarray]]:
-    """Named unit vectors from the fruit toward where the hand comes from (world frame, z up)."""
+                        tilts_deg: tuple[float, ...] = (25.0, 45.0, 65.0),
+                        azimuth_count: int = 8) -> list[tuple[str, np.ndarray]]:
+    """Named unit vectors from the fruit toward where the hand comes from (world frame, z up).
+
+    "front" points from the fruit to the camera, level; the others are tilted from it by each of
+    ``tilts_deg``, at ``azimuth_count`` azimuths counter-clockwise from straight up as the camera sees
+    it, named like "t45_up_left" (tilt, then the side of the fruit the hand comes from).
+    """
     front = np.asarray(camera_position_world, dtype=float) - np.asarray(centre_world, dtype=float)
     front[2] = 0.0
     n = np.linalg.norm(front)
     front = front / n if n > 1e-9 else np.array([-1.0, 0.0, 0.0])
     up = np.array([0.0, 0.0, 1.0])
     left = np.cross(up, front)
-    t = np.radians(tilt_deg)
-    c, s = np.cos(t), np.sin(t)
-    return [
-        ("front", front),
-        ("front_up", c * front + s * up),
-        ("front_down", c * front - s * up),
-        ("front_left", c * front + s * left),
-        ("front_right", c * front - s * left),
-    ]
+    out = [("front", front)]
+    for tilt in tilts_deg:
+        c, s = np.cos(np.radians(tilt)), np.sin(np.radians(tilt))
+        for k in range(azimuth_count):
+            phi = 2.0 * np.pi * k / azimuth_count
+            side = np.cos(phi) * up + np.sin(phi) * left
+            label = AZIMUTH_NAMES[k] if azimuth_count == len(AZIMUTH_NAMES) else f"az{round(np.degrees(phi))}"
+            out.append((f"t{tilt:.0f}_{label}", c * front + s * side))
+    return out
 
 
 def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m: float,
@@ -126,7 +139,7 @@ class FrameCloud:
                     & (rel[:, 2] > 0.0) & (rel[:, 2] <= outer_m + settings.stem_length_max_m))
         points = points[((rel**2).sum(axis=1) > own_ball_m**2) & ~own_stem]
         cam_pos = self.frame.world_from_camera[:3, 3]
-        named = approach_directions(centre_world, cam_pos, settings.tilt_deg)
+        named = approach_directions(centre_world, cam_pos, settings.tilts_deg, settings.azimuth_count)
         clearance = _clearances(points, centre_world, radius_m, np.array([d for _, d in named]), settings)
         required = settings.approach_length_m - radius_m
         return tuple(ApproachClearance(name, tuple(float(v) for v in direction), float(c), bool(c >= required - 1e-9))

@@ -96,7 +96,7 @@ class ApproachClearance:
     """How far the open hand could travel along one approach direction before touching something seen."""
 
     name: str
-    """A label such as "front", "front_up", "front_left" (the hand comes from this side)."""
+    """A label such as "front", "t45_up", "t25_down_left" (the hand comes from this side)."""
     direction_world: tuple[float, float, float]
     """Unit vector from the fruit centre toward where the hand comes from."""
     clearance_m: float

@@ -58,13 +58,13 @@ def test_true_free_space_is_exact_where_sample_rays_would_miss(client):
     add_branch(client, centre + [-0.06, 0.0, 0.062], 0.04, radius_m=0.002, orientation_xyzw=ALONG_Y)
     truth = true_free_space(client, centre, CAMERA_AT, own, settings)
     assert truth["front"] is False
-    assert truth["front_down"] is True
+    assert truth["t45_down"] is True
 
 
 def test_a_neighbour_counts_as_a_solid_ball():
     settings = FreeSpaceSettings()
     centre = np.zeros(3)
-    named = approach_directions(centre, np.array([-1.0, 0.0, 0.0]), settings.tilt_deg)
+    named = approach_directions(centre, np.array([-1.0, 0.0, 0.0]), settings.tilts_deg, settings.azimuth_count)
     clear = tuple(ApproachClearance(n, tuple(d), settings.approach_length_m - 0.035, True) for n, d in named)
     # A fruit of 35 mm radius beside ours (y = 0.09 m), 20 mm toward the camera: its ball enters the
     # front cylinder's side (0.09 - 0.035 < 0.075) whatever the camera saw of it.

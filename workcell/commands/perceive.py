@@ -102,7 +102,7 @@ def true_free_space(client: int, centre_m: np.ndarray, camera_position_m: np.nda
     cylinder = p.createCollisionShape(p.GEOM_CYLINDER, radius=hand_radius_m, height=length_m,
                                       physicsClientId=client)
     out = {}
-    for name, d in approach_directions(centre_m, camera_position_m, settings.tilt_deg):
+    for name, d in approach_directions(centre_m, camera_position_m, settings.tilts_deg, settings.azimuth_count):
         mid = np.asarray(centre_m, dtype=float) + 0.5 * length_m * d
         axis = np.cross([0.0, 0.0, 1.0], d)  # turn the cylinder's z onto d
         angle = float(np.arccos(np.clip(d[2], -1.0, 1.0)))
