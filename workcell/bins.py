@@ -104,7 +104,10 @@ def create_bin_body(client: int, grade: GradeConfig, colour_rgb: tuple[float, fl
 class RackBin:
     """A bin of the robot's grading rack: a link of the robot body, so it moves with the lift.
 
-    Same interface as :class:`Bin`; its position and inner box are read from the link's pose.
+    Same interface as :class:`Bin`; its position and inner box are read from the link's pose. A rack
+    bin is small (19 cm), so, as on harvesting platforms whose arms drop into hoppers, a belt under it
+    carries its fruit to the platform's bulk bin of that grade: :meth:`convey` takes the fruit resting
+    in it out of the simulated world and counts them as delivered (they stay in :meth:`contents`).
     """
 
     def __init__(self, grade: GradeConfig, robot, fruits: Sequence[Fruit]) -> None:
@@ -120,6 +123,8 @@ class RackBin:
         self.link_index = robot.link_index(self.link_name)
         self._fruits = fruits
         self.inner_size_m = np.asarray(BIN_INNER_SIZE_M, dtype=float)
+        self.delivered: list[str] = []
+        """Fruit the belt carried to the bulk bin, in order."""
 
     @property
     def position_m(self) -> np.ndarray:
@@ -142,8 +147,19 @@ class RackBin:
         return np.array([x, y, self.rim_height_m + clearance_m])
 
     def contents(self) -> list[str]:
+        """Fruit delivered from this bin, then those in it now."""
         inner = self.inner
-        return [f.id for f in self._fruits if inner.contains(f.position_m())]
+        return self.delivered + [f.id for f in self._fruits if not f.stowed and inner.contains(f.position_m())]
+
+    def convey(self, at_rest_m_s: float = 0.05) -> list[str]:
+        """Carry the fruit resting in the bin (slower than ``at_rest_m_s``) to the bulk bin; their ids."""
+        inner = self.inner
+        moved = [f for f in self._fruits if not f.stowed and not f.attached and inner.contains(f.position_m())
+                 and float(np.linalg.norm(f.velocity_m_s())) < at_rest_m_s]
+        for f in moved:
+            f.stow()
+            self.delivered.append(f.id)
+        return [f.id for f in moved]
 
     def to_json(self) -> dict:
         return {
@@ -151,6 +167,7 @@ class RackBin:
             "min_diameter_m": self.min_diameter_m,
             "max_diameter_m": self.max_diameter_m,
             "mount": "lift_carriage",
+            "conveyor": "to the bulk bin of its grade",
             "rack_slot": self.rack_slot,
             "link": self.link_name,
             "position_m": self.position_m,

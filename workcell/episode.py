@@ -20,15 +20,16 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from perception.camera import CameraModel, look_at
+from perception.camera import CameraModel
 from perception.capture import capture, release_renderer, select_renderer
 from perception.pipeline import Percept, perceive_frame
 from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
+from workcell.bins import RackBin
 from workcell.contact_monitor import ContactMonitor
 from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose
 from workcell.metrics import FruitRecord, summarize
-from workcell.perception_setup import perception_settings, species_priors
+from workcell.perception_setup import perception_settings, species_priors, survey
 from workcell.pick import (
     APPROACH_SPEED_SCALE,
     DETACH_SPEED_SCALE,
@@ -174,7 +175,6 @@ class Episode:
         self.clock = StageClock()
         self.priors = species_priors(self.scenario)
         self.settings = perception_settings(self.scenario)
-        self.platform_camera = CameraModel.from_config(self.scenario.camera.platform, "camera.platform")
         self.wrist_camera = CameraModel.from_config(self.scenario.camera.wrist, "camera.wrist")
         self.planning_world = PlanningWorld.from_scene(self.scene, clearance_m=PLANNING_CLEARANCE_M)
         self.mover = Mover(self.robot, self.sim, self._obstacles, self.scenario.planner, self.rng, self.clock,
@@ -225,21 +225,9 @@ class Episode:
     # --- perception -----------------------------------------------------------------------------------
 
     def survey(self) -> list[Percept]:
-        """Fruit seen by the platform camera inside the working section."""
-        percepts: list[Percept] = []
-        cam = self.scenario.camera.platform
+        """Fruit seen by the platform camera stack inside the working section (each once, best view)."""
         with self.clock.timed("perception"):
-            for position, look_at_m in cam.poses():
-                pose = look_at(np.asarray(position), np.asarray(look_at_m), np.asarray(cam.up_m, dtype=float))
-                frame = capture(self.client, self.platform_camera, pose, self.renderer)
-                for q in perceive_frame(frame, self.priors, self.settings):
-                    c = np.asarray(q.measurement.centre_world_m)
-                    twin = next((k for k, o in enumerate(percepts) if np.linalg.norm(
-                        np.asarray(o.measurement.centre_world_m) - c) < MATCH_RADIUS_M), None)
-                    if twin is None:
-                        percepts.append(q)
-                    elif q.measurement.visible_fraction > percepts[twin].measurement.visible_fraction:
-                        percepts[twin] = q
+            percepts = survey(self.client, self.scenario, self.renderer, self.priors, self.settings)
         section = self.scenario.episode.working_section
         return [q for q in percepts if section.contains(np.asarray(q.measurement.centre_world_m), -0.05)]
 
@@ -349,7 +337,8 @@ class Episode:
                         t0_sim=self.sim.sim_time_s, t0_wall=time.perf_counter(), earlier_outcome=earlier)
         self.handled_centres.append(centre)
         if fruit is not None:
-            target.monitor = ContactMonitor(self.client, self.robot.body_id, fruit.body_id, fruit.true_diameter_m / 2)
+            target.monitor = ContactMonitor(self.client, self.robot.body_id, fruit.body_id, fruit.true_diameter_m / 2,
+                                            links=self.hand.contact_link_indices)
             self.sim.add_hook(target.monitor)
         self.current = target
         return target
@@ -369,29 +358,35 @@ class Episode:
         allowance = TargetAllowance(fruit_body, centre, m.diameter_m / 2 + 0.10) if fruit_body is not None else None
         checker = self.mover.checker(allowed=self._fruit_touching_robot(), target=allowance)
         try:
-            reachable, open_lines = [], []
+            # The most open direction first; the first whose pre-grasp pose has a verified IK solution, a
+            # straight line into the canopy and a planned path wins. Directions with IK but a blocked line
+            # are kept for a second pass (the wrist look may still move the fruit's estimated centre).
+            blocked_lines, move = [], None
             for a in approaches:
                 res = self.mover.ik(checker, a.pre_grasp, [self.robot.arm_q(), *self._ik_seeds()])
                 if not res.ok:
                     continue
-                reachable.append((a, res.q))
-                # prefer directions whose straight approach into the canopy is free as well
                 grasp = grasp_pose(likely, centre, m.diameter_m, a.grasp.quaternion_xyzw)
                 line, _ = self.mover.straight(checker, res.q, grasp)
-                if line is not None:
-                    open_lines.append((a, res.q))
-            if not reachable:
-                return AttemptResult(0, False, "reach", "no verified IK for any free approach", unreachable=True)
-            move = None
-            for a, q in open_lines or reachable:
-                move = self.mover.plan_to(checker, q)
+                if line is None:
+                    blocked_lines.append((a, res.q))
+                    continue
+                move = self.mover.plan_to(checker, res.q)
                 if move.ok:
                     target.approach = a
                     break
+            if move is None or not move.ok:
+                for a, q in blocked_lines:
+                    move = self.mover.plan_to(checker, q)
+                    if move.ok:
+                        target.approach = a
+                        break
         finally:
             checker.close()
-        if not move.ok:
-            return AttemptResult(0, False, "reach", move.reason)
+        if move is None and not blocked_lines:
+            return AttemptResult(0, False, "reach", "no verified IK for any free approach", unreachable=True)
+        if move is None or not move.ok:
+            return AttemptResult(0, False, "reach", move.reason if move is not None else "no approach line")
         self._look(target)
         target.ranking = self.choose(target.percept)
         target.record.reason = target.ranking.reason
@@ -509,6 +504,12 @@ class Episode:
         damaged = target.monitor.max_pressure_pa > self.scenario.episode.bruise_pressure_limit_pa
         if landed:
             return "damaged" if damaged else "picked"
+        if result.ok:  # released over its bin, yet not in it: say where it went (for the user's diagnosis)
+            bin_ = self.scene.bin_for_grade(target.record.grade_assigned)
+            miss = fruit.position_m() - bin_.drop_point_m(0.0)
+            target.record.failures.append(
+                f"place: released over bin {bin_.grade}; came to rest {np.hypot(miss[0], miss[1]) * 100:.0f} cm "
+                f"beside its centre, {miss[2] * 100:+.0f} cm from its rim")
         if not fruit.attached:
             return "damaged" if damaged else "dropped"
         return "missed"
@@ -534,6 +535,9 @@ class Episode:
         record.wall_time_s = time.perf_counter() - target.t0_wall
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim, timeout_s=0.0)  # finishes during the next reach
         self.events.append({"fruit": record.id, "outcome": outcome, "sim_time_s": self.sim.sim_time_s})
+        for bin_ in self.scene.bins:  # the rack bins' belts carry what landed to the bulk bins
+            if isinstance(bin_, RackBin):
+                bin_.convey()
 
     # --- helpers --------------------------------------------------------------------------------------
 

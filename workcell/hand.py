@@ -359,6 +359,11 @@ class Hand:
 
     # --- state --------------------------------------------------------------------------------------------
 
+    @property
+    def contact_link_indices(self) -> frozenset[int]:
+        """The links that touch what the hand holds: the palm and every phalanx."""
+        return frozenset((self.palm_link, *self._phalanx_of_link))
+
     def finger_q(self) -> dict[int, tuple[float, float, float]]:
         states = p.getJointStates(self.body_id, self.finger_joint_indices, physicsClientId=self.client)
         q = [s[0] for s in states]

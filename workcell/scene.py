@@ -110,12 +110,13 @@ class Scene:
 
     def fruit_of_body(self, body_id: int) -> Fruit | None:
         for f in self.fruits:
-            if f.body_id == body_id:
+            if f.body_id == body_id and not f.stowed:
                 return f
         return None
 
     def fruit_body_ids(self) -> tuple[int, ...]:
-        return tuple(f.body_id for f in self.fruits)
+        """Bodies of the fruit still in the world (not yet carried off by a bin's conveyor)."""
+        return tuple(f.body_id for f in self.fruits if not f.stowed)
 
     def obstacle_body_ids(self) -> tuple[int, ...]:
         """Bodies the robot must not hit: ground, wood (and leaves when they collide), bins."""
