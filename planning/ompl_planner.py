@@ -141,9 +141,11 @@ checks (a few seconds), well inside the wall-clock safety net."""
 WALL_CLOCK_SAFETY_FACTOR = 10.0
 """With an iteration budget, the wall clock stops a call only after this many times ``time_limit_s``."""
 
-DEFAULT_SIMPLIFY_STEPS = 12
+DEFAULT_SIMPLIFY_STEPS = 4
 """Shortcut attempts of the simplifier (vertex reduction): most of the length gain for a bounded count of
-checks. Each attempt checks one shortcut motion (stopping at its first invalid state)."""
+checks. Each attempt checks one shortcut motion (stopping at its first invalid state); a successful one
+checks the whole shortcut. Measured on 60 reach queries per scenario: 4 attempts ~130 checks, 12 ~400,
+for joint-path lengths of 2.49 vs 2.40 (apple) and 3.09 vs 2.71 (citrus); no simplification 2.81 / 3.49."""
 
 REPAIRS = 2
 """Re-plans with half the motion step when a finished path fails the fine re-check (rare with a margin)."""
@@ -432,13 +434,15 @@ class _TravelBound:
         return min(coarse, float(np.sum(dq * (arms + after))))
 
 
-def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable[[np.ndarray], bool],
+def _lever_arm_motion_validator(ob, si, dof: int, step: float, scale: np.ndarray, valid_q: ValidityFn,
                                 bound: _TravelBound):
     """An OMPL motion validator: checks so no robot point moves more than ``step`` between checked states.
 
     ``bound`` gives the travel bound of the whole motion; it is split evenly (the bound's integrand grows
     along the motion, so the last part has the largest share and ``ceil(bound / step)`` parts suffice).
     ``s1`` is valid by OMPL's contract; ``s2`` is checked first, then the interior in bisection order.
+    The interior states are made in one numpy pass (``a + f d`` per fraction, then back to joint units):
+    the same numbers as one at a time, a few microseconds less per state.
     """
 
     class LeverArmMotionValidator(ob.MotionValidator):
@@ -447,13 +451,14 @@ def _lever_arm_motion_validator(ob, si, dof: int, step: float, valid_x: Callable
                 raise NotImplementedError("checkMotion with lastValid is not provided")
             a = np.array([s1[j] for j in range(dof)])
             b = np.array([s2[j] for j in range(dof)])
-            if not valid_x(b):
+            if not valid_q(b / scale):
                 return False
             d = b - a
             n = math.ceil(bound(a, d) / step)
-            for f in bisection_fractions(max(n, 1)):
-                if not valid_x(a + d * f):
-                    return False
+            if n > 1:
+                for q in (a + np.outer(bisection_fractions(n), d)) / scale:
+                    if not valid_q(q):
+                        return False
             return True
 
     return LeverArmMotionValidator(si)
@@ -486,7 +491,7 @@ def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
     if pr.motion_step_m is not None:
         si.setStateValidityCheckingResolution(min(1.0, pr.motion_step_m / space.getMaximumExtent()))
         bound = _TravelBound(scale, pr.arms_at, pr.motion_step_m)
-        si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, valid_x, bound))
+        si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, scale, guard, bound))
     else:
         si.setStateValidityCheckingResolution(min(1.0, pr.resolution / space.getMaximumExtent()))
     si.setup()

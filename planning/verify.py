@@ -110,11 +110,11 @@ def recheck_path_tcp(
         raise ValueError(f"coarse_parts must be at least 2, got {coarse_parts!r}")
     checks = 0
 
-    def check(q: np.ndarray) -> np.ndarray | None:
-        """The TCP position at ``q`` when valid, None when not."""
+    def check(q: np.ndarray) -> tuple[float, ...] | None:
+        """The TCP position at ``q`` when valid, None when not (a tuple: ``math.dist`` is ~10x ``norm``)."""
         nonlocal checks
         checks += 1
-        return np.asarray(tcp_position_m(q), dtype=float) if is_valid(q) else None
+        return tuple(float(v) for v in tcp_position_m(q)) if is_valid(q) else None
 
     pa = check(path_q[0])
     if pa is None:
@@ -127,14 +127,15 @@ def recheck_path_tcp(
         stack = [(a, pa, b, pb, 0)]
         while stack:
             qa, pa_, qb, pb_, depth = stack.pop()
-            steps = math.ceil(float(np.linalg.norm(pb_ - pa_)) / tcp_step_m)
+            steps = math.ceil(math.dist(pa_, pb_) / tcp_step_m)
             if steps <= 1:
                 continue
             if depth >= max_depth:
                 return PathCheck(False, checks, qa.copy(), i)
             parts = steps if steps <= coarse_parts else math.ceil(steps / coarse_parts)
-            qs = [qa + (qb - qa) * (k / parts) for k in range(parts + 1)]
-            ps: list[np.ndarray | None] = [pa_] + [None] * (parts - 1) + [pb_]
+            qs = qa + np.outer(np.arange(parts + 1) / parts, qb - qa)
+            qs[0], qs[-1] = qa, qb  # the ends exactly: their TCP is already measured
+            ps: list[tuple[float, ...] | None] = [pa_] + [None] * (parts - 1) + [pb_]
             for f in bisection_fractions(parts):
                 k = int(round(f * parts))
                 ps[k] = check(qs[k])
