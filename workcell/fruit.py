@@ -174,14 +174,37 @@ def _subdivide(vertices: list[np.ndarray], faces: list[tuple[int, int, int]]) ->
     return out
 
 
-def unit_sphere_obj_path(subdivisions: int = 3) -> str:
-    """An OBJ file of the unit icosphere (with smooth normals), written once to a cache folder."""
-    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"unit_icosphere_{subdivisions}.obj"
+def icosphere_mean_radius(subdivisions: int) -> float:
+    """Area-weighted mean distance from the centre of the unit icosphere's surface (its faces lie inside
+    the unit sphere, its vertices on it): 0.9971 after three subdivisions, 0.9993 after four."""
+    v, f = unit_icosphere(subdivisions)
+    a, b, c = v[f[:, 0]], v[f[:, 1]], v[f[:, 2]]
+    area = np.linalg.norm(np.cross(b - a, c - a), axis=1)
+    # Each triangle's mean radius by a 7-point quadrature of |p| (exact enough: faces are nearly flat).
+    weights = np.array([[1, 0, 0], [0, 1, 0], [0, 0, 1], [0.5, 0.5, 0], [0, 0.5, 0.5], [0.5, 0, 0.5],
+                        [1 / 3, 1 / 3, 1 / 3]])
+    quad = np.array([3, 3, 3, 8, 8, 8, 27], dtype=float) / 60.0
+    pts = weights[None, :, 0, None] * a[:, None] + weights[None, :, 1, None] * b[:, None] + weights[None, :, 2, None] * c[:, None]
+    radius = (np.linalg.norm(pts, axis=2) * quad).sum(axis=1)
+    return float((radius * area).sum() / area.sum())
+
+
+def unit_sphere_obj_path(subdivisions: int = 3, true_mean: bool = False) -> str:
+    """An OBJ file of the unit icosphere (with smooth normals), written once to a cache folder.
+
+    ``true_mean``: scaled out by 1 / :func:`icosphere_mean_radius`, so that the surface is the unit
+    sphere on average (half inside, half outside) rather than up to 0.45 % inside it. Fruit are drawn
+    so: a camera measuring the drawn fruit would otherwise find every fruit 0.3 % (0.2 mm) small.
+    """
+    suffix = "_mean" if true_mean else ""
+    path = Path(tempfile.gettempdir()) / "fruit_workcell_meshes" / f"unit_icosphere_{subdivisions}{suffix}.obj"
     if not path.is_file():
         v, f = unit_icosphere(subdivisions)
+        if true_mean:
+            v = v / icosphere_mean_radius(subdivisions)
         lines = ["# unit icosphere, fruit-workcell"]
         lines += [f"v {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
-        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v]
+        lines += [f"vn {x:.9f} {y:.9f} {z:.9f}" for x, y, z in v / np.linalg.norm(v, axis=1, keepdims=True)]
         lines += [f"f {a + 1}//{a + 1} {b + 1}//{b + 1} {c + 1}//{c + 1}" for a, b, c in f]
         atomic_write_bytes(path, ("\n".join(lines) + "\n").encode())
     return str(path)
@@ -212,13 +235,14 @@ class MeshFiles:
             shutil.rmtree(self._dir, ignore_errors=True)
             self._dir = None
 
-    def unit_sphere(self, subdivisions: int) -> str:
-        """A fresh file name for the unit icosphere of ``subdivisions`` (use inside ``with``)."""
+    def unit_sphere(self, subdivisions: int, true_mean: bool = False) -> str:
+        """A fresh file name for the unit icosphere of ``subdivisions`` (use inside ``with``); ``true_mean``
+        as in :func:`unit_sphere_obj_path`."""
         if self._dir is None:
             raise RuntimeError("MeshFiles.unit_sphere outside its with-block")
-        source = unit_sphere_obj_path(subdivisions)
+        source = unit_sphere_obj_path(subdivisions, true_mean)
         self._count += 1
-        name = self._dir / f"ico{subdivisions}_{self._count}.obj"
+        name = self._dir / f"ico{subdivisions}{'m' if true_mean else ''}_{self._count}.obj"
         try:
             os.symlink(source, name)
         except OSError:  # file systems without symbolic links
@@ -256,7 +280,6 @@ class Fruit:
         self.stem: int | None = stem
         self.anchor_m = anchor_m
         self.detach_cause: str | None = None
-        self._stowed_pose: tuple[np.ndarray, np.ndarray] | None = None
 
     # The truth, under the names the rest of the project uses.
     species = property(lambda self: self.traits.species)
@@ -273,41 +296,18 @@ class Fruit:
     def attached(self) -> bool:
         return self.stem is not None
 
-    @property
-    def stowed(self) -> bool:
-        """True once a conveyor has carried the fruit out of the simulated world (see :meth:`stow`)."""
-        return self._stowed_pose is not None
-
-    def stow(self) -> None:
-        """Take the (detached) fruit out of the world: a bin's conveyor carried it to the bulk bin.
-
-        Its body is removed, so it no longer costs physics or rendering; its last pose stays readable."""
-        if self.stowed:
-            return
-        position, orientation = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
-        self._stowed_pose = (np.array(position), np.array(orientation))
-        p.removeBody(self.body_id, physicsClientId=self.client)
-
     def position_m(self) -> np.ndarray:
-        """Current centre of the fruit (world); where it was last seen once stowed."""
-        if self._stowed_pose is not None:
-            return self._stowed_pose[0].copy()
+        """Current centre of the fruit (world)."""
         return np.array(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[0])
 
     def orientation_xyzw(self) -> np.ndarray:
-        if self._stowed_pose is not None:
-            return self._stowed_pose[1].copy()
         return np.array(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[1])
 
     def velocity_m_s(self) -> np.ndarray:
-        if self._stowed_pose is not None:
-            return np.zeros(3)
         return np.array(p.getBaseVelocity(self.body_id, physicsClientId=self.client)[0])
 
     def wake(self) -> None:
         """Wake the body from Bullet's deactivation (needed before applying external forces)."""
-        if self._stowed_pose is not None:
-            return
         p.changeDynamics(self.body_id, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
                          physicsClientId=self.client)
 
@@ -318,7 +318,7 @@ class Fruit:
         return StemReaction.from_state(p.getConstraintState(self.stem, physicsClientId=self.client))
 
     def __repr__(self) -> str:
-        state = "attached" if self.attached else "stowed" if self.stowed else "detached"
+        state = "attached" if self.attached else "detached"
         return f"Fruit({self.id}, {self.species}, d={1000 * self.true_diameter_m:.1f} mm, {state})"
 
 
@@ -333,7 +333,7 @@ def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, ya
     col_v, _, _ = ellipsoid_mesh(semi, 2)
     collision = p.createCollisionShape(p.GEOM_MESH, vertices=col_v.tolist(), physicsClientId=client)
     visual = p.createVisualShape(
-        p.GEOM_MESH, fileName=meshes.unit_sphere(3), meshScale=semi.tolist(),
+        p.GEOM_MESH, fileName=meshes.unit_sphere(3, true_mean=True), meshScale=semi.tolist(),
         rgbaColor=(*traits.colour_rgb, 1.0), specularColor=(0.3, 0.3, 0.3), physicsClientId=client)
     stem_len = traits.stem_length_m
     stem_visual = p.createVisualShape(
