@@ -280,6 +280,7 @@ class Fruit:
         self.stem: int | None = stem
         self.anchor_m = anchor_m
         self.detach_cause: str | None = None
+        self._stowed_pose: tuple[np.ndarray, np.ndarray] | None = None
 
     # The truth, under the names the rest of the project uses.
     species = property(lambda self: self.traits.species)
@@ -296,18 +297,41 @@ class Fruit:
     def attached(self) -> bool:
         return self.stem is not None
 
+    @property
+    def stowed(self) -> bool:
+        """True once a conveyor has carried the fruit out of the simulated world (see :meth:`stow`)."""
+        return self._stowed_pose is not None
+
+    def stow(self) -> None:
+        """Take the (detached) fruit out of the world: a bin's conveyor carried it to the bulk bin.
+
+        Its body is removed, so it no longer costs physics or rendering; its last pose stays readable."""
+        if self.stowed:
+            return
+        position, orientation = p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)
+        self._stowed_pose = (np.array(position), np.array(orientation))
+        p.removeBody(self.body_id, physicsClientId=self.client)
+
     def position_m(self) -> np.ndarray:
-        """Current centre of the fruit (world)."""
+        """Current centre of the fruit (world); where it was last seen once stowed."""
+        if self._stowed_pose is not None:
+            return self._stowed_pose[0].copy()
         return np.array(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[0])
 
     def orientation_xyzw(self) -> np.ndarray:
+        if self._stowed_pose is not None:
+            return self._stowed_pose[1].copy()
         return np.array(p.getBasePositionAndOrientation(self.body_id, physicsClientId=self.client)[1])
 
     def velocity_m_s(self) -> np.ndarray:
+        if self._stowed_pose is not None:
+            return np.zeros(3)
         return np.array(p.getBaseVelocity(self.body_id, physicsClientId=self.client)[0])
 
     def wake(self) -> None:
         """Wake the body from Bullet's deactivation (needed before applying external forces)."""
+        if self._stowed_pose is not None:
+            return
         p.changeDynamics(self.body_id, -1, activationState=p.ACTIVATION_STATE_WAKE_UP,
                          physicsClientId=self.client)
 
@@ -318,7 +342,7 @@ class Fruit:
         return StemReaction.from_state(p.getConstraintState(self.stem, physicsClientId=self.client))
 
     def __repr__(self) -> str:
-        state = "attached" if self.attached else "detached"
+        state = "attached" if self.attached else "stowed" if self.stowed else "detached"
         return f"Fruit({self.id}, {self.species}, d={1000 * self.true_diameter_m:.1f} mm, {state})"
 
 
