@@ -130,19 +130,21 @@ def _split(sub: np.ndarray, r_px: float, settings: DetectorSettings) -> list[np.
 
 def _to_detection(part: np.ndarray, x0: int, y0: int, frame: Frame, prior: SpeciesPrior, score: np.ndarray,
                   r_px: float, settings: DetectorSettings) -> Detection | None:
-    area = int(part.sum())
+    part8 = part.view(np.uint8) if part.dtype == bool else part.astype(np.uint8)
+    m = cv2.moments(part8, binaryImage=True)
+    area = int(m["m00"])
     if area < max(settings.min_pixels, settings.min_area_fraction * np.pi * r_px**2):
         return None
-    ys, xs = np.nonzero(part)
-    if area >= 5:
-        cov = np.cov(np.stack([xs, ys]).astype(np.float64))
-        ev = np.linalg.eigvalsh(cov)
-        if ev[0] <= 1e-9 or np.sqrt(ev[1] / ev[0]) > settings.max_elongation:
+    if area >= 5:  # the blob's second moments: the eigenvalues of its pixel covariance
+        half_trace, diff = 0.5 * (m["mu20"] + m["mu02"]), 0.5 * (m["mu20"] - m["mu02"])
+        spread = np.hypot(diff, m["mu11"])
+        ev_small, ev_large = half_trace - spread, half_trace + spread
+        if ev_small <= 1e-9 * area or np.sqrt(ev_large / ev_small) > settings.max_elongation:
             return None
+    px, py, pw, ph = cv2.boundingRect(part8)
+    bx, by, bw, bh = int(x0 + px), int(y0 + py), int(pw), int(ph)
+    mask = np.ascontiguousarray(part[py:py + ph, px:px + pw])
     h, w = frame.height_px, frame.width_px
-    bx, by = int(x0 + xs.min()), int(y0 + ys.min())
-    bw, bh = int(xs.max() - xs.min() + 1), int(ys.max() - ys.min() + 1)
-    mask = np.ascontiguousarray(part[by - y0:by - y0 + bh, bx - x0:bx - x0 + bw])
     cut = bx == 0 or by == 0 or bx + bw >= w or by + bh >= h
     return Detection(
         species=prior.name,

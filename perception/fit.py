@@ -203,8 +203,11 @@ def _pad(point_sets: list[np.ndarray], max_points: int) -> tuple[np.ndarray, np.
 
 
 def fit_spheres(point_sets: list[np.ndarray], iterations: int = 6, huber_m: float = 0.001,
-                max_points: int = 400) -> list[SphereFit | None]:
-    """:func:`fit_sphere` for many point sets at once; None where a set does not fix a sphere."""
+                max_points: int = 160) -> list[SphereFit | None]:
+    """:func:`fit_sphere` for many point sets at once; None where a set does not fix a sphere.
+
+    160 points by default, as the ellipsoid fit: the sphere is the ellipsoid's start and fallback, and
+    like it limited by the cap's coverage, not by the count (400 points cost 2.5x as much)."""
     if not point_sets:
         return []
     ok = np.array([len(s) >= 4 for s in point_sets])

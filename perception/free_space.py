@@ -12,6 +12,8 @@ directions (in, up, down, left, right): 25 directions leave a third as many frui
 
 from __future__ import annotations
 
+import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,21 +60,36 @@ def approach_directions(centre_world: np.ndarray, camera_position_world: np.ndar
     ``tilts_deg``, at ``azimuth_count`` azimuths counter-clockwise from straight up as the camera sees
     it, named like "t45_up_left" (tilt, then the side of the fruit the hand comes from).
     """
-    front = np.asarray(camera_position_world, dtype=float) - np.asarray(centre_world, dtype=float)
-    front[2] = 0.0
-    n = np.linalg.norm(front)
-    front = front / n if n > 1e-9 else np.array([-1.0, 0.0, 0.0])
-    up = np.array([0.0, 0.0, 1.0])
-    left = np.cross(up, front)
-    out = [("front", front)]
+    names, directions = _approach_array(centre_world, camera_position_world, tuple(tilts_deg), azimuth_count)
+    return list(zip(names, directions, strict=True))
+
+
+@functools.lru_cache(maxsize=16)
+def _direction_template(tilts_deg: tuple[float, ...], azimuth_count: int) -> tuple[tuple[str, ...], np.ndarray]:
+    """The direction names and their (K, 3) coefficients on (front, up, left), once per setting."""
+    names, coefficients = ["front"], [(1.0, 0.0, 0.0)]
     for tilt in tilts_deg:
         c, s = np.cos(np.radians(tilt)), np.sin(np.radians(tilt))
         for k in range(azimuth_count):
             phi = 2.0 * np.pi * k / azimuth_count
-            side = np.cos(phi) * up + np.sin(phi) * left
             label = AZIMUTH_NAMES[k] if azimuth_count == len(AZIMUTH_NAMES) else f"az{round(np.degrees(phi))}"
-            out.append((f"t{tilt:.0f}_{label}", c * front + s * side))
-    return out
+            names.append(f"t{tilt:.0f}_{label}")
+            coefficients.append((c, s * np.cos(phi), s * np.sin(phi)))
+    template = np.array(coefficients)
+    template.setflags(write=False)
+    return tuple(names), template
+
+
+def _approach_array(centre_world: np.ndarray, camera_position_world: np.ndarray, tilts_deg: tuple[float, ...],
+                    azimuth_count: int) -> tuple[tuple[str, ...], np.ndarray]:
+    """:func:`approach_directions` as names and one (K, 3) array (one matrix product per fruit)."""
+    front = np.asarray(camera_position_world, dtype=float) - np.asarray(centre_world, dtype=float)
+    front[2] = 0.0
+    n = math.hypot(front[0], front[1])
+    front = front / n if n > 1e-9 else np.array([-1.0, 0.0, 0.0])
+    basis = np.array([front, (0.0, 0.0, 1.0), (-front[1], front[0], 0.0)])  # front, up, left = up x front
+    names, template = _direction_template(tilts_deg, azimuth_count)
+    return names, template @ basis
 
 
 def clearance_along(points_world: np.ndarray, centre_world: np.ndarray, radius_m: float,
@@ -139,11 +156,11 @@ class FrameCloud:
                     & (rel[:, 2] > 0.0) & (rel[:, 2] <= outer_m + settings.stem_length_max_m))
         points = points[((rel**2).sum(axis=1) > own_ball_m**2) & ~own_stem]
         cam_pos = self.frame.world_from_camera[:3, 3]
-        named = approach_directions(centre_world, cam_pos, settings.tilts_deg, settings.azimuth_count)
-        clearance = _clearances(points, centre_world, radius_m, np.array([d for _, d in named]), settings)
-        required = settings.approach_length_m - radius_m
-        return tuple(ApproachClearance(name, tuple(float(v) for v in direction), float(c), bool(c >= required - 1e-9))
-                     for (name, direction), c in zip(named, clearance, strict=True))
+        names, directions = _approach_array(centre_world, cam_pos, tuple(settings.tilts_deg), settings.azimuth_count)
+        clearance = _clearances(points, centre_world, radius_m, directions, settings)
+        free = clearance >= settings.approach_length_m - radius_m - 1e-9
+        return tuple(ApproachClearance(name, tuple(d), c, f) for name, d, c, f
+                     in zip(names, directions.tolist(), clearance.tolist(), free.tolist(), strict=True))
 
     def _points_near(self, own: Detection, centre_world: np.ndarray) -> np.ndarray:
         """World points that can reach the hand's cylinders, minus the fruit's own pixels."""

@@ -191,26 +191,30 @@ def _hanging_frame(up_cam: np.ndarray) -> np.ndarray:
 
 def _visible_fraction(area_px: int, frame: Frame, centre_cam: np.ndarray, rotation: np.ndarray,
                       semi_axes_m: np.ndarray) -> float:
-    """Visible pixels over the pixels the fitted shape would cover unoccluded and uncropped."""
+    """Visible pixels over the area of the fitted shape's outline, unoccluded and uncropped.
+
+    The outline of an ellipsoid seen by a pinhole camera is an ellipse: the image conic of the dual
+    quadric ``Q* = T diag(a^2, 1) T^T`` is ``C* = K [I|0] Q* [I|0]^T K^T``, and an ellipse ``x^T C x = 0``
+    with ``C = [[M, b], [b^T, f]]`` has area ``pi (-det C) / det(M)^(3/2)``: a few 3x3 operations instead
+    of a ray test per pixel of the window.
+    """
     k = frame.intrinsic_cv
-    z = centre_cam[2]
-    r_out = float(np.max(semi_axes_m))
-    if z <= r_out:
+    axes = np.asarray(semi_axes_m, dtype=float)
+    if centre_cam[2] <= float(np.max(axes)):
         return 0.0
-    half = k[0, 0] * r_out / np.sqrt(z**2 - r_out**2) + 2.0
-    u0 = k[0, 0] * centre_cam[0] / z + k[0, 2]
-    v0 = k[1, 1] * centre_cam[1] / z + k[1, 2]
-    us = np.arange(np.floor(u0 - half), np.ceil(u0 + half) + 1)
-    vs = np.arange(np.floor(v0 - half), np.ceil(v0 + half) + 1)
-    uu, vv = np.meshgrid(us, vs)
-    d = np.stack([(uu - k[0, 2]) / k[0, 0], (vv - k[1, 2]) / k[1, 1], np.ones_like(uu)], axis=-1).reshape(-1, 3)
-    # Ray-ellipsoid test: x = t d meets (x - c)^T M (x - c) = 1 when the discriminant is >= 0.
-    m = rotation @ np.diag(1.0 / np.asarray(semi_axes_m, dtype=float) ** 2) @ rotation.T
-    dm = d @ m
-    b = dm @ centre_cam
-    a = (dm * d).sum(axis=1)
-    cc = centre_cam @ m @ centre_cam - 1.0
-    covered = int(((b * b - a * cc) >= 0).sum())
-    if covered == 0:
+    t = np.eye(4)
+    t[:3, :3] = rotation
+    t[:3, 3] = centre_cam
+    q_dual = t @ np.diag([axes[0] ** 2, axes[1] ** 2, axes[2] ** 2, -1.0]) @ t.T
+    c_dual = k @ q_dual[:3, :3] @ k.T
+    try:
+        conic = np.linalg.inv(c_dual)
+    except np.linalg.LinAlgError:
         return 0.0
-    return float(min(1.0, area_px / covered))
+    det_m = float(np.linalg.det(conic[:2, :2]))
+    if det_m <= 0.0:  # not an ellipse (the shape reaches the camera plane)
+        return 0.0
+    area_px2 = float(np.pi * -np.linalg.det(conic) / det_m**1.5)
+    if not np.isfinite(area_px2) or area_px2 <= 0.0:
+        return 0.0
+    return float(min(1.0, area_px / area_px2))
