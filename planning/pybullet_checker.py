@@ -277,6 +277,14 @@ class CollisionChecker:
         p.resetJointStatesMultiDof(self.twin_id, self._hand_joints, [[s[0]] for s in states],
                                    physicsClientId=self.client)
 
+    def set_hand_q(self, joint_q: dict[int, float]) -> None:
+        """Put the twin's hand joints (robot joint index -> position) where the real hand is not yet:
+        to check a motion with the shape the hand will have then (e.g. an approach after a preshape)."""
+        joints = [j for j in joint_q if j in set(self._hand_joints)]
+        if joints:
+            p.resetJointStatesMultiDof(self.twin_id, joints, [[float(joint_q[j])] for j in joints],
+                                       physicsClientId=self.client)
+
     def attach_sphere(self, radius_m: float, tcp_offset_m: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """Carry a sphere (the fruit held in the hand) at ``tcp_offset_m`` in the TCP frame in every check.
 

@@ -64,9 +64,11 @@ LANDING_S = 0.3
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
-TRAVEL_CONFIGURATION = 1
-"""The hand moves between picks open in pinch shape (fingers straight): the splayed envelop shape
-reaches past the palm and would hit the arm in the folded poses."""
+TRAVEL_CONFIGURATION = 3
+"""The hand moves between picks open in centripetal pinch shape (fingers straight, 120 degrees apart):
+the splayed envelop shapes reach past the palm and would hit the arm in the folded poses, and the
+learned strategy ranks configuration 3 first for most fruit of the shipped scenarios, so the hand
+usually arrives preshaped (no spread motion at the pre-grasp pose)."""
 
 __all__ = ["Episode", "EpisodeResult", "run_episode", "summarize"]
 
@@ -355,8 +357,10 @@ class Episode:
         centre = np.asarray(m.centre_world_m, dtype=float)
         fruit_body = self._body_near(centre)
         likely = self.choose(target.percept).configurations[0]  # the wrist look may still change it
+        # No contact with the target on the way to the pre-grasp pose: a path that grazes it there pushes
+        # it off its stem (the fingers sweep sideways past it). Only the straight approach may touch it.
+        checker = self.mover.checker(allowed=self._fruit_touching_robot())
         allowance = TargetAllowance(fruit_body, centre, m.diameter_m / 2 + 0.10) if fruit_body is not None else None
-        checker = self.mover.checker(allowed=self._fruit_touching_robot(), target=allowance)
         try:
             # The most open direction first; the first whose pre-grasp pose has a verified IK solution, a
             # straight line into the canopy and a planned path wins. Directions with IK but a blocked line
@@ -366,9 +370,7 @@ class Episode:
                 res = self.mover.ik(checker, a.pre_grasp, [self.robot.arm_q(), *self._ik_seeds()])
                 if not res.ok:
                     continue
-                grasp = grasp_pose(likely, centre, m.diameter_m, a.grasp.quaternion_xyzw)
-                line, _ = self.mover.straight(checker, res.q, grasp)
-                if line is None:
+                if not self._approach_is_open(checker, res.q, likely, centre, m.diameter_m, a, allowance):
                     blocked_lines.append((a, res.q))
                     continue
                 move = self.mover.plan_to(checker, res.q)
@@ -392,6 +394,24 @@ class Episode:
         target.record.reason = target.ranking.reason
         return AttemptResult(0, True, "reach")
 
+    def _approach_is_open(self, checker, pre_grasp_q: np.ndarray, configuration: int, centre_m: np.ndarray,
+                          diameter_m: float, approach, allowance: TargetAllowance | None) -> bool:
+        """Whether the hand, preshaped for ``configuration`` at the pre-grasp posture, has a collision-free
+        straight line to the grasp pose, touching only the target (``allowance``). Checked with that hand
+        shape; the checker's hand and allowance are put back after."""
+        checker.set_hand_q(self.hand.preshape_q(configuration))
+        saved, checker.target = checker.target, allowance
+        try:
+            with checker.session():
+                if not checker.is_valid(pre_grasp_q):
+                    return False
+            grasp = grasp_pose(configuration, centre_m, diameter_m, approach.grasp.quaternion_xyzw)
+            line, _ = self.mover.straight(checker, pre_grasp_q, grasp)
+            return line is not None
+        finally:
+            checker.target = saved
+            checker.sync_hand()
+
     def _look(self, target: Target) -> None:
         """The wrist camera's close look refines the fruit's size and centre (kept when it finds the fruit)."""
         closer = self.look_closer(target.centre_m)
@@ -403,7 +423,11 @@ class Episode:
     def _return_and_look(self, target: Target) -> AttemptResult:
         """After a failed grasp: hand open, straight back to the pre-grasp pose, a fresh look."""
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
-        checker = self.mover.checker(margin_m=0.0)
+        m = target.percept.measurement
+        fruit_body = self._body_near(target.centre_m)
+        allowance = (TargetAllowance(fruit_body, target.centre_m, m.diameter_m / 2 + 0.10)
+                     if fruit_body is not None else None)
+        checker = self.mover.checker(allowed=self._fruit_touching_robot(), target=allowance)
         try:
             path, why = self.mover.straight(checker, self.robot.arm_q(), target.approach.pre_grasp)
         finally:
@@ -480,7 +504,7 @@ class Episode:
         target.record.grade_assigned = grade
         self._mark(target, "detach")
         fruit_in_tcp = grasp.rotation().T @ (centre - grasp.position_m)  # where the hand holds the fruit
-        placed = self._place(grade, fruit_body, fruit_in_tcp)
+        placed = self._place(grade, fruit_body, fruit_in_tcp, radius)
         self._mark(target, "place")
         if not placed.ok:
             self.hand.open(self.sim)
@@ -556,7 +580,7 @@ class Episode:
         w = var_mass / (var_mass + var_vision)
         return float(w * m.diameter_m + (1 - w) * d_mass)
 
-    def _place(self, grade: str, fruit_body: int | None, fruit_in_tcp: np.ndarray):
+    def _place(self, grade: str, fruit_body: int | None, fruit_in_tcp: np.ndarray, radius_m: float):
         from workcell.pick import MoveResult
 
         bin_ = self.scene.bin_for_grade(grade)
@@ -566,6 +590,7 @@ class Episode:
         pose = TcpPose(point - pose.rotation() @ fruit_in_tcp, pose.quaternion_xyzw)  # the fruit over the bin
         allowed = ((fruit_body,) if fruit_body is not None else ()) + self._fruit_touching_robot()
         checker = self.mover.checker(allowed=allowed)
+        checker.attach_sphere(radius_m, fruit_in_tcp)  # the held fruit must clear the wood as well
         try:
             # The rack rides the carriage, so the arm joints over a bin do not depend on the lift: keep the
             # lift where it is and reuse the bin's arm posture, re-solving only if it collides here.

@@ -276,6 +276,12 @@ class Hand:
         angles = FINGER_POSITIONS_DEG[spec.finger_position]
         return {f: math.radians(angles[f - 1]) - self._spread_zero_rad[f] for f in (1, 2)}
 
+    def preshape_q(self, configuration: int) -> dict[int, float]:
+        """Joint positions (joint index -> rad) of the open hand preshaped for ``configuration``."""
+        q = self._open_fingers_q(_spec(configuration).number)
+        q.update({self._spread[f]: t for f, t in self.spread_targets_rad(configuration).items()})
+        return q
+
     def preshape(self, configuration: int, sim: Simulation, timeout_s: float = 2.0) -> bool:
         """Open the fingers and move fingers 1 and 2 along the track; True once both are in place."""
         spec = _spec(configuration)
@@ -413,9 +419,12 @@ class Hand:
         return p.getJointState(self.body_id, joint, physicsClientId=self.client)[0]
 
     def _open_pose(self) -> dict[int, float]:
+        return self._open_fingers_q(self.configuration)
+
+    def _open_fingers_q(self, configuration: int | None) -> dict[int, float]:
         """Proximal splayed out for envelop (room for a 100 mm fruit), straight for pinch and pull (the
         pull's hook is the straight proximal with the middle and distal curled over the bar)."""
-        spec = CONFIGURATIONS.get(self.configuration) if self.configuration else None
+        spec = CONFIGURATIONS.get(configuration) if configuration else None
         splay = -0.30 if spec is None or spec.mode == ENVELOP else 0.0
         return {j: (splay if k == 0 else 0.0) for f in FINGERS for k, j in enumerate(self._joints[f])}
 
