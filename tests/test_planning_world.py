@@ -96,6 +96,25 @@ def test_at_least_as_strict_as_the_simulated_world(apple):
     assert not np.any(world_valid & ~sim_valid)
 
 
+def test_the_cheap_contact_range_gives_the_same_verdicts(apple):
+    """Checks run at Bullet's own contact range (cheap); a wide range (0.1 m, twice the cost) judges the
+    same states the same way, since only penetrations count."""
+    from workcell.planning_world import BULLET_CONTACT_BREAKING_THRESHOLD_M, DEFAULT_DISTANCE_RANGE_M
+
+    assert DEFAULT_DISTANCE_RANGE_M == BULLET_CONTACT_BREAKING_THRESHOLD_M
+    client, scene, pairs, obstacles = apple
+    verdicts = []
+    for distance_range_m in (DEFAULT_DISTANCE_RANGE_M, 0.1):
+        with PlanningWorld.from_scene(scene, 0.01, distance_range_m=distance_range_m) as world:
+            checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+            with checker.session():
+                states = _near_ready(scene, checker, np.random.default_rng(5), 300)
+                verdicts.append(np.array([checker.is_valid(q) for q in states]))
+            checker.close()
+    assert 0 < verdicts[0].sum() < len(verdicts[0])  # the sample has both kinds
+    assert np.array_equal(verdicts[0], verdicts[1])
+
+
 def test_valid_states_keep_the_clearance(apple):
     """With obstacles inflated by 2 cm, a valid state's moving links are >= 2 cm from the exact copies."""
     client, scene, pairs, obstacles = apple
