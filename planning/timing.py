@@ -90,11 +90,16 @@ def time_parameterize(
     max_acceleration: Sequence[float] | float,
     dt: float,
     corner_fraction: float = 0.25,
+    corner_blend_s: float | None = None,
 ) -> Trajectory:
     """Sample, every ``dt`` seconds, a trajectory along ``path_q`` that starts and ends at rest.
 
     ``max_velocity`` and ``max_acceleration`` are per joint (or one value for all), in the units of q
-    per second (squared). Raises ``ValueError`` for malformed input.
+    per second (squared). ``corner_blend_s``: the time over which a waypoint's velocity jump may be
+    spread (default ``dt``, the strict bound above). A joint servo blends a jump over its own time
+    constant anyway, so a longer window (tens of ms) lets a dense Cartesian path, whose waypoints all
+    bend a little, be taken at speed, at the price of a servo lag of about ``jump * blend / 2`` at
+    each corner (measured as the TCP tracking error). Raises ``ValueError`` for malformed input.
     """
     path = np.asarray(path_q, dtype=float)
     if path.ndim != 2 or path.shape[0] < 1 or path.shape[1] < 1:
@@ -105,6 +110,9 @@ def time_parameterize(
         raise ValueError(f"dt must be positive and finite, got {dt!r}")
     if not 0.0 <= corner_fraction < 1.0:
         raise ValueError(f"corner_fraction must be in [0, 1), got {corner_fraction!r}")
+    blend_s = dt if corner_blend_s is None else float(corner_blend_s)
+    if not (math.isfinite(blend_s) and blend_s >= dt):
+        raise ValueError(f"corner_blend_s must be finite and at least dt, got {corner_blend_s!r}")
     dof = path.shape[1]
     vmax = _validate_limits(max_velocity, dof, "max_velocity")
     amax = _validate_limits(max_acceleration, dof, "max_acceleration")
@@ -121,7 +129,7 @@ def time_parameterize(
         prev, nxt = segments[k - 1], segments[k]
         jump = np.abs(nxt.direction - prev.direction)
         with np.errstate(divide="ignore"):
-            corner = np.min(np.where(jump > 1e-12, corner_fraction * amax * dt / jump, np.inf))
+            corner = np.min(np.where(jump > 1e-12, corner_fraction * amax * blend_s / jump, np.inf))
         v_limit[k] = min(prev.speed_cap, nxt.speed_cap, float(corner))
     # Backward pass (can we still brake?) then forward pass (can we get there?).
     v = v_limit.copy()

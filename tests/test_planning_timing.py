@@ -119,3 +119,16 @@ def test_a_single_point_or_repeated_points_give_a_resting_trajectory():
 def test_bad_input_raises_value_error(path, v, a, dt):
     with pytest.raises(ValueError):
         time_parameterize(path, v, a, dt)
+
+
+def test_a_corner_blend_lets_a_dense_gently_bending_path_run_at_speed():
+    """A quarter circle in 20 waypoints (every one a 4.5 degree bend): with the strict one-step corner
+    bound the path crawls; spread over 20 ms the jumps allow cruising, and the path is still exact."""
+    angles = np.linspace(0.0, np.pi / 2, 21)
+    path = np.column_stack([np.cos(angles), np.sin(angles)])
+    strict = time_parameterize(path, 2.0, 10.0, 1 / 240)
+    blended = time_parameterize(path, 2.0, 10.0, 1 / 240, corner_blend_s=0.02)
+    assert blended.duration_s < 0.7 * strict.duration_s
+    np.testing.assert_allclose(blended.q[-1], path[-1])
+    with pytest.raises(ValueError):
+        time_parameterize(path, 2.0, 10.0, 1 / 240, corner_blend_s=0.001)  # shorter than one step

@@ -24,6 +24,10 @@ log = logging.getLogger(__name__)
 POSITION_GAIN = 0.4
 VELOCITY_GAIN = 1.0
 SETTLE_TOLERANCE_RAD = 0.005
+LAG_WINDOW_STEPS = 12
+"""The path error is measured against the commanded TCP path within this many steps (50 ms) of the
+current command: a servo lags (or, with velocity feed-forward, leads) its command by a few steps, and
+that is along the path, not off it."""
 
 
 @dataclass(frozen=True)
@@ -35,8 +39,12 @@ class TrackResult:
     duration_s: float
     """Simulated time spent, settling included."""
     max_tcp_error_m: float
-    """Largest distance between the TCP and where the commanded q puts it (sampled every 10 steps)."""
+    """Largest distance between the TCP and the commanded TCP path (sampled every 10 steps): how far the
+    hand leaves the path that was checked, across it. Lagging along the path does not count here."""
     final_joint_error_rad: float
+    max_tcp_lag_m: float = 0.0
+    """Largest distance between the TCP and where the commanded q of the same instant puts it (the
+    along-path lag included: about one physics step of travel at full speed)."""
 
 
 def command(robot: Robot, q: np.ndarray, qd: np.ndarray) -> None:
@@ -65,7 +73,7 @@ def follow(robot: Robot, sim: Simulation, trajectory: Trajectory, *, settle_s: f
     times, qs, qds = trajectory.times_s, trajectory.q, trajectory.qd
     dt = sim.time_step_s
     n = max(1, int(np.ceil(trajectory.duration_s / dt)))
-    max_err = 0.0
+    max_err = max_lag = 0.0
     tcp_in_flange = flange_from_tcp(robot)
     for k in range(1, n + 1):
         t = min(k * dt, trajectory.duration_s)
@@ -74,9 +82,13 @@ def follow(robot: Robot, sim: Simulation, trajectory: Trajectory, *, settle_s: f
         command(robot, qs[i], qds[i])
         sim.step()
         if k % measure_every == 0:
-            max_err = max(max_err, float(np.linalg.norm(robot.tcp_pose().position_m - _tcp_of(robot, qs[i], tcp_in_flange))))
+            tcp = robot.tcp_pose().position_m
+            lo, hi = max(0, i - LAG_WINDOW_STEPS), min(len(qs), i + LAG_WINDOW_STEPS + 1)
+            window = [_tcp_of(robot, qs[j], tcp_in_flange) for j in range(lo, hi)]
+            max_lag = max(max_lag, float(np.linalg.norm(tcp - window[i - lo])))
+            max_err = max(max_err, _distance_to_polyline(tcp, window))
         if abort_if is not None and abort_if():
-            return TrackResult(False, sim.sim_time_s - t0, max_err, _joint_error(robot, qs[i]))
+            return TrackResult(False, sim.sim_time_s - t0, max_err, _joint_error(robot, qs[i]), max_lag)
     goal = qs[-1]
     zero = np.zeros_like(goal)
     for _ in range(max(1, int(settle_s / dt))):
@@ -84,8 +96,19 @@ def follow(robot: Robot, sim: Simulation, trajectory: Trajectory, *, settle_s: f
         sim.step()
         if _joint_error(robot, goal) < SETTLE_TOLERANCE_RAD and np.max(np.abs(robot.arm_qd())) < 0.02:
             break
-    max_err = max(max_err, float(np.linalg.norm(robot.tcp_pose().position_m - _tcp_of(robot, goal, tcp_in_flange))))
-    return TrackResult(True, sim.sim_time_s - t0, max_err, _joint_error(robot, goal))
+    final = float(np.linalg.norm(robot.tcp_pose().position_m - _tcp_of(robot, goal, tcp_in_flange)))
+    return TrackResult(True, sim.sim_time_s - t0, max(max_err, final), _joint_error(robot, goal), max(max_lag, final))
+
+
+def _distance_to_polyline(point: np.ndarray, vertices: list[np.ndarray]) -> float:
+    """Distance from ``point`` to the polyline through ``vertices`` (one vertex: to that point)."""
+    best = float(np.linalg.norm(point - vertices[-1]))
+    for a, b in zip(vertices[:-1], vertices[1:], strict=True):
+        ab = b - a
+        denom = float(ab @ ab)
+        t = 0.0 if denom < 1e-18 else min(1.0, max(0.0, float((point - a) @ ab) / denom))
+        best = min(best, float(np.linalg.norm(point - (a + t * ab))))
+    return best
 
 
 def hold(robot: Robot, sim: Simulation, duration_s: float) -> None:

@@ -41,6 +41,10 @@ APPROACH_SPEED_SCALE = 0.5
 """Fraction of the joint speed limits for the straight approach into the canopy."""
 DETACH_SPEED_SCALE = 1.0
 """Pull-and-twist is slow, so the stem (not the grip) is what gives."""
+CORNER_BLEND_S = 0.02
+"""The arm servos spread a waypoint's velocity jump over this long (see planning.timing): the dense
+Cartesian approach and pull-and-twist paths bend a little at every waypoint, and with the strict
+one-step bound they crawled (a 10 cm pull with a quarter turn took 1.2 s)."""
 WEIGH_SETTLE_S = 0.15
 """Hold still this long before reading the wrist force-torque sensor."""
 
@@ -184,7 +188,7 @@ class Mover:
     def execute(self, path_q: np.ndarray, *, abort_if: Callable[[], bool] | None = None,
                 velocity_scale: float = 1.0) -> MoveResult:
         traj = time_parameterize(path_q, self.velocity_limit * velocity_scale, self.acceleration_limit,
-                                 self.sim.time_step_s)
+                                 self.sim.time_step_s, corner_blend_s=CORNER_BLEND_S)
         with self.clock.timed("execution"):
             track = follow(self.robot, self.sim, traj, abort_if=abort_if)
         self.tracking_errors_m.append(track.max_tcp_error_m)
