@@ -313,28 +313,45 @@ def write_obj(path: Path, vertices: np.ndarray, normals: np.ndarray, faces: np.n
 
 
 def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes: MeshFiles) -> list[int]:
-    """Leaf clusters as a few static bodies: one merged mesh each (visual), boxes when they collide."""
+    """Leaf clusters as a few static bodies: one merged mesh each (visual), boxes when they collide.
+
+    Each body's leaves are baked into ONE mesh file (:func:`leaf_mesh`), not a visual shape array:
+    pybullet keeps only the first 16 shapes of an array, so 100 leaves a body drew 16 (a sixth of the
+    foliage was on screen). ``meshes`` is kept for callers; the files live in a folder of their own.
+    """
     if not tree.leaf_centres:
         return []
     bodies = []
-    for start in range(0, len(tree.leaf_centres), LEAVES_PER_BODY):
-        idx = range(start, min(start + LEAVES_PER_BODY, len(tree.leaf_centres)))
-        origin = tree.leaf_centres[idx[0]]
-        visual = p.createVisualShapeArray(
-            shapeTypes=[p.GEOM_MESH] * len(idx),
-            fileNames=[meshes.unit_sphere(LEAF_MESH_SUBDIVISIONS) for _ in idx],
-            meshScales=[tree.leaf_semi_axes[i].tolist() for i in idx],
-            visualFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
-            visualFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
-        collision = -1
-        if cfg.collide:
-            collision = p.createCollisionShapeArray(
-                shapeTypes=[p.GEOM_BOX] * len(idx),
-                halfExtents=[(tree.leaf_semi_axes[i] * 0.8).tolist() for i in idx],
-                collisionFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
-                collisionFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
-        body = p.createMultiBody(0.0, collision, visual, basePosition=tuple(origin), physicsClientId=client)
-        p.changeVisualShape(body, -1, rgbaColor=(*cfg.colour_rgb, 1.0), specularColor=(0.05, 0.05, 0.05),
-                            physicsClientId=client)
-        bodies.append(body)
+    with tempfile.TemporaryDirectory(prefix="fruit_workcell_leaves_") as folder:
+        for start in range(0, len(tree.leaf_centres), LEAVES_PER_BODY):
+            idx = range(start, min(start + LEAVES_PER_BODY, len(tree.leaf_centres)))
+            origin = tree.leaf_centres[idx[0]]
+            path = Path(folder) / f"{tree.name}_leaves_{start}.obj"  # a unique name: EGL caches by name
+            write_obj(path, *leaf_mesh(np.array([tree.leaf_centres[i] - origin for i in idx]),
+                                       np.array([tree.leaf_semi_axes[i] for i in idx]),
+                                       np.array([tree.leaf_orientations[i] for i in idx])))
+            visual = p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=(*cfg.colour_rgb, 1.0),
+                                         specularColor=(0.05, 0.05, 0.05), physicsClientId=client)
+            collision = -1
+            if cfg.collide:
+                collision = p.createCollisionShapeArray(
+                    shapeTypes=[p.GEOM_BOX] * len(idx),
+                    halfExtents=[(tree.leaf_semi_axes[i] * 0.8).tolist() for i in idx],
+                    collisionFramePositions=[(tree.leaf_centres[i] - origin).tolist() for i in idx],
+                    collisionFrameOrientations=[tree.leaf_orientations[i] for i in idx], physicsClientId=client)
+            body = p.createMultiBody(0.0, collision, visual, basePosition=tuple(origin), physicsClientId=client)
+            bodies.append(body)
     return bodies
+
+
+def leaf_mesh(centres: np.ndarray, semi_axes: np.ndarray,
+              quats_xyzw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and triangles of leaf-cluster ellipsoids (once-subdivided icospheres)."""
+    unit, faces = unit_icosphere(LEAF_MESH_SUBDIVISIONS)
+    rot = rotation_matrices(np.asarray(quats_xyzw, dtype=float))  # (N, 3, 3)
+    local = unit[None] * semi_axes[:, None, :]  # (N, V, 3)
+    verts = np.einsum("nij,nvj->nvi", rot, local) + centres[:, None, :]
+    normals = np.einsum("nij,nvj->nvi", rot, unit[None] / semi_axes[:, None, :])
+    normals /= np.linalg.norm(normals, axis=2, keepdims=True)
+    tris = faces[None] + (np.arange(len(centres)) * len(unit))[:, None, None]
+    return verts.reshape(-1, 3), normals.reshape(-1, 3), tris.reshape(-1, 3)
