@@ -59,8 +59,13 @@ TARE_SETTLE_S = 0.1
 RELEASE_S = 0.25
 """Time the fingers get to open over a bin."""
 LANDING_S = 0.3
-"""Then the fruit falls about 20 cm and comes to rest; the bin's contents are read after this."""
+"""Then the fruit falls about 20 cm and comes to rest; the bin's contents are read after this. The
+arm does not wait for it: it starts the next reach, and the landing is checked (the bin's load cell,
+scored from the truth) once this much time has passed."""
 """The arm holds still this long before the force sensor is zeroed with the empty, preshaped hand."""
+NEIGHBOUR_RADIUS_M = 0.15
+"""Fruit this close to the target may be brushed on the straight approach and pull-back (see
+Episode._neighbours_of): the open hand's reach around the fruit."""
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
@@ -92,6 +97,8 @@ class Target:
     last_mark_s: float | None = None
     earlier_outcome: str | None = None
     """Set when this fruit was handled before (e.g. dropped onto a branch and seen again)."""
+    released_at_s: float | None = None
+    """Simulated time the hand opened over the bin (its landing is checked LANDING_S later)."""
 
     @property
     def centre_m(self) -> np.ndarray:
@@ -187,6 +194,7 @@ class Episode:
         self.handled_centres: list[np.ndarray] = []
         self._survey_cache: list[Percept] | None = None
         self.current: Target | None = None
+        self._in_flight: list[Target] = []
         self._last_wrist_rgb: np.ndarray | None = None
         self.events: list[dict[str, Any]] = []
         self.false_positive_count = 0
@@ -272,8 +280,12 @@ class Episode:
             self._finish_current("unreachable" if reached.unreachable else "missed")
         return None
 
-    def attempt(self, configuration: int) -> AttemptResult:
-        """One grasp of the current target with ``configuration``, from its pre-grasp pose."""
+    def attempt(self, configuration: int, await_landing: bool = False) -> AttemptResult:
+        """One grasp of the current target with ``configuration``, from its pre-grasp pose.
+
+        After a release over the bin the outcome is "released" (the arm moves on while the fruit falls;
+        :meth:`land` scores it), or, with ``await_landing``, the arm holds until it has landed and the
+        outcome is final."""
         target = self.current
         if target is None:
             raise RuntimeError("no current target: call next_target() first")
@@ -291,7 +303,12 @@ class Episode:
         result = self._grasp_and_place(target, configuration)
         if not result.ok:
             record.failures.append(f"{result.stage}: {result.reason}")
-        result.outcome = self._score(target, result)
+            result.outcome = self._score(target, result)
+        elif await_landing:
+            self._settle(max(0.0, target.released_at_s + LANDING_S - self.sim.sim_time_s))
+            result.outcome = self._score(target, result)
+        else:
+            result.outcome = "released"  # in the air: scored once it has landed (see land())
         return result
 
     def pick(self, target: Target) -> FruitRecord:
@@ -401,6 +418,8 @@ class Episode:
         shape; the checker's hand and allowance are put back after."""
         checker.set_hand_q(self.hand.preshape_q(configuration))
         saved, checker.target = checker.target, allowance
+        saved_allowed = checker.allowed_body_ids
+        checker.allowed_body_ids = saved_allowed | set(self._neighbours_of(centre_m))
         try:
             with checker.session():
                 if not checker.is_valid(pre_grasp_q):
@@ -410,6 +429,7 @@ class Episode:
             return line is not None
         finally:
             checker.target = saved
+            checker.allowed_body_ids = saved_allowed
             checker.sync_hand()
 
     def _look(self, target: Target) -> None:
@@ -450,7 +470,7 @@ class Episode:
         tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
         grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
         allowance = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
-        checker = self.mover.checker(target=allowance)
+        checker = self.mover.checker(allowed=self._neighbours_of(centre), target=allowance)
         try:
             path, why = self.mover.straight(checker, self.robot.arm_q(), grasp)
         finally:
@@ -471,7 +491,7 @@ class Episode:
         clip = fruit is not None and fruit.detach_method == "clip"
         if clip and fruit.attached:
             self.scene.clip(fruit.id)  # the clipper on the hand cuts the stem while the fingers hold
-        checker = self.mover.checker(allowed=(fruit_body,) if fruit_body is not None else ())
+        checker = self.mover.checker(allowed=((fruit_body,) if fruit_body is not None else ()) + self._neighbours_of(centre))
         try:
             for pull_m in (PULL_BACK_M, 0.5 * PULL_BACK_M):  # a shorter pull where the full one is blocked
                 back = TcpPose(grasp.position_m - chosen.approach_world * pull_m, grasp.quaternion_xyzw)
@@ -506,6 +526,8 @@ class Episode:
         fruit_in_tcp = grasp.rotation().T @ (centre - grasp.position_m)  # where the hand holds the fruit
         placed = self._place(grade, fruit_body, fruit_in_tcp, radius)
         self._mark(target, "place")
+        if placed.ok:
+            target.released_at_s = self.sim.sim_time_s
         if not placed.ok:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "place", placed.reason)
@@ -539,7 +561,9 @@ class Episode:
         return "missed"
 
     def _finish_current(self, outcome: str | None = None) -> None:
-        """Close the books on the current target: its outcome, loads, and cycle time."""
+        """Close the books on the current target: its loads and cycle time, and its outcome (or, for a
+        fruit still falling into its bin, once it has landed: see :meth:`land`)."""
+        self.land()
         target = self.current
         if target is None:
             return
@@ -547,21 +571,43 @@ class Episode:
         if target.monitor is not None:
             self.sim.remove_hook(target.monitor)
         record = target.record
-        if outcome is None:
-            outcome = self._score(target, AttemptResult(record.configuration or 0, False, "done"))
-        if target.earlier_outcome is not None and outcome != "picked":
-            outcome = target.earlier_outcome  # a second look at a fruit already lost changes nothing
-        record.outcome = outcome
         if target.monitor is not None:
             record.max_contact_force_n = target.monitor.max_force_n
             record.max_contact_pressure_pa = target.monitor.max_pressure_pa
         record.cycle_time_s = self.sim.sim_time_s - target.t0_sim
         record.wall_time_s = time.perf_counter() - target.t0_wall
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim, timeout_s=0.0)  # finishes during the next reach
-        self.events.append({"fruit": record.id, "outcome": outcome, "sim_time_s": self.sim.sim_time_s})
-        for bin_ in self.scene.bins:  # the rack bins' belts carry what landed to the bulk bins
+        if outcome is None and target.released_at_s is not None and record.bin_landed is None:
+            record.outcome = "released"
+            self._in_flight.append(target)
+            self.land()  # landed already when the attempt waited for it
+        else:
+            self._close_books(target, outcome)
+
+    def land(self, wait: bool = False) -> None:
+        """Score the fruit released over their bins that have had LANDING_S to land (``wait``: all of
+        them, holding the arm still for the rest of that time). The rack bins' belts then carry what
+        rests in them to the bulk bins."""
+        for target in list(self._in_flight):
+            due = target.released_at_s + LANDING_S
+            if self.sim.sim_time_s < due:
+                if not wait:
+                    continue
+                self._settle(due - self.sim.sim_time_s)
+            self._in_flight.remove(target)
+            self._close_books(target, self._score(target, AttemptResult(target.record.configuration or 0, True, "done")))
+        for bin_ in self.scene.bins:
             if isinstance(bin_, RackBin):
                 bin_.convey()
+
+    def _close_books(self, target: Target, outcome: str | None) -> None:
+        record = target.record
+        if outcome is None:
+            outcome = self._score(target, AttemptResult(record.configuration or 0, False, "done"))
+        if target.earlier_outcome is not None and outcome != "picked":
+            outcome = target.earlier_outcome  # a second look at a fruit already lost changes nothing
+        record.outcome = outcome
+        self.events.append({"fruit": record.id, "outcome": outcome, "sim_time_s": self.sim.sim_time_s})
 
     # --- helpers --------------------------------------------------------------------------------------
 
@@ -615,7 +661,6 @@ class Episode:
         if self._fingers_touching() < 2:
             return MoveResult(False, "the fruit was lost on the way to the bin")
         self.hand.open(self.sim, timeout_s=RELEASE_S)
-        self._settle(LANDING_S)
         return MoveResult(True)
 
     def _settle(self, duration_s: float) -> None:
@@ -645,6 +690,14 @@ class Episode:
         touching = {pt[2] for pt in p.getContactPoints(bodyA=self.robot.body_id, physicsClientId=self.client)
                     if pt[8] < 0.0 and pt[2] in fruit_ids}
         return tuple(sorted(touching))
+
+    def _neighbours_of(self, centre_m: np.ndarray, within_m: float = NEIGHBOUR_RADIUS_M) -> tuple[int, ...]:
+        """Hanging fruit whose centres lie within ``within_m`` of ``centre_m``: on the straight approach
+        and pull-back the fingers may brush them aside (they swing on their stems, as a picker's hand
+        pushes neighbours away); wood stays an obstacle. From the planning world's fruit model."""
+        centre_m = np.asarray(centre_m, dtype=float)
+        return tuple(f.body_id for f in self.scene.fruits if f.attached
+                     and 1e-3 < float(np.linalg.norm(f.position_m() - centre_m)) < within_m)
 
     def _obstacles(self) -> tuple[int, ...]:
         """What the planner avoids: wood, ground, ground bins and the fruit still hanging (fruit already
@@ -697,9 +750,11 @@ class Episode:
             if progress is not None:
                 progress(record)
         self._finish_current()
+        self.land(wait=True)
         return self.result()
 
     def result(self) -> EpisodeResult:
+        self.land(wait=True)
         section = self.scenario.episode.working_section
         fruits = []
         for f in self.scene.fruits:

@@ -157,7 +157,7 @@ class FruitPickEnv(_EnvBase):
             raise ValueError(f"action {action!r} is not in {self.action_space} (configurations 1-6 are 0-5)")
         if self._target is None:
             raise RuntimeError("the episode has ended: call reset()")
-        outcome = self._episode.attempt(int(action) + 1)
+        outcome = self._episode.attempt(int(action) + 1, await_landing=True)  # the reward needs the landing
         self._steps += 1
         reward = REWARD.get(outcome.outcome, 0.0)
         self._target = self._episode.next_target()
