@@ -75,7 +75,8 @@ def _variant(tmp_path: Path, name: str, replacements: dict[str, str]) -> Path:
 
 
 def test_planner_timeouts_are_recorded_and_the_run_goes_on(tmp_path):
-    scenario = _variant(tmp_path, "no_time", {"time_limit_s = 1.0": "time_limit_s = 0.0001"})
+    # no straight joint-space shortcut, and the planner stopped by the clock almost at once
+    scenario = _variant(tmp_path, "no_time", {"time_limit_s = 1.0": "time_limit_s = 0.0001\ntry_direct = false"})
     doc = _run(tmp_path, scenario, 2, "timeouts")
     fruits = doc["episodes"][0]["fruits"]
     assert len(fruits) == 5
@@ -120,5 +121,5 @@ def test_ci_episode_of_each_shipped_scenario(scenario, tmp_path):
     doc = _run(tmp_path, scenario, 0, scenario)
     summary = doc["summary"]
     assert summary["fruits"] >= 20
-    assert summary["success_rate_reachable"] >= 0.6, summary
+    assert summary["success_rate_reachable"] >= 0.75, summary
     assert summary["damage_rate"] <= 0.1, summary

@@ -395,6 +395,13 @@ class Episode:
                     target.approach = a
                     break
             if move is None or not move.ok:
+                # Blocked for the likely configuration: directions where another configuration the
+                # paper's loop would try has an open line come first (then the attempts that would only
+                # meet a blocked line cost no motion), the rest after.
+                ranked = self.choose(target.percept).configurations[1:self.scenario.episode.max_attempts]
+                blocked_lines.sort(key=lambda item: not any(
+                    self._approach_is_open(checker, item[1], c, centre, m.diameter_m, item[0], allowance)
+                    for c in ranked))
                 for a, q in blocked_lines:
                     move = self.mover.plan_to(checker, q)
                     if move.ok:

@@ -159,7 +159,8 @@ class Mover:
         start = self.robot.arm_q()
         with self.clock.timed("planning"), checker.session():
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
-                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s, simplify="rope" if self.cfg.simplify else False,
+                          planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s,
+                          simplify="rope" if self.cfg.simplify else False, try_direct=self.cfg.try_direct,
                           seed=int(self.rng.integers(2**31 - 1)), **checker.plan_options())
         if not result.ok and result.failure is PlanFailure.START_IN_COLLISION and escape:
             if self.escape(checker):

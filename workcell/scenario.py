@@ -449,6 +449,8 @@ class PlannerConfig:
     """Time budget per planning query."""
     simplify: bool = True
     """Shortcut and smooth the solution path."""
+    try_direct: bool = True
+    """Check the straight joint-space motion first and take it when it is free (no planner call)."""
     validity_resolution_m: float = _spec(0.005, gt=0.0, le=0.5)
     """Largest TCP motion between two collision checks along a motion."""
     max_joint_velocity_scale: float = _spec(0.5, gt=0.0, le=1.0)
