@@ -39,9 +39,16 @@ def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
 
 
 def perception_settings(scenario) -> PerceptionSettings:
-    """Free-space settings from the scenario: foliage that does not collide is pushable, not an obstacle."""
+    """Free-space settings from the scenario and the hand: foliage that does not collide is pushable, not
+    an obstacle; the hand's cylinder is its palm (68 mm: the straight fingers of the travel shape ride
+    inside it on the 55 mm track). The planner then checks each approach with the hand's real preshape,
+    so this is the coarse filter, and a wider cylinder only turned reachable fruit into "no free
+    direction" (citrus seeds 1 and 2: 12 fruit with 75 mm, 7 with 68 mm)."""
+    from urdf.generate import PALM_RADIUS_M
+
     leaves = scenario.orchard.leaves
-    fs = FreeSpaceSettings(ignore_leaves=not leaves.collide, leaf_colour_rgb=tuple(leaves.colour_rgb))
+    fs = FreeSpaceSettings(hand_radius_m=PALM_RADIUS_M, ignore_leaves=not leaves.collide,
+                           leaf_colour_rgb=tuple(leaves.colour_rgb))
     return PerceptionSettings(measure=MeasureSettings(free_space=fs))
 
 
