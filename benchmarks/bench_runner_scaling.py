@@ -14,7 +14,7 @@ import functools
 import os
 import time
 
-from benchmarks.bench_quiet import wait_for_quiet
+from benchmarks.bench_quiet import add_quiet_load_option, wait_if_asked
 from workcell.bench_runner import RunnerConfig, seed_schedule
 from workcell.commands.bench import bench
 from workcell.output import write_json
@@ -50,11 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--bodies", type=int, default=60)
     parser.add_argument("--steps", type=int, default=1500)
     parser.add_argument("--json", metavar="PATH")
-    parser.add_argument("--quiet-load", type=float, default=None, metavar="L",
-                        help="first wait (up to 10 min) until the 1-minute load average is below L")
+    add_quiet_load_option(parser)
     args = parser.parse_args(argv)
-    if args.quiet_load is not None:
-        print(f"load average {wait_for_quiet(args.quiet_load, 600.0):.2f} when starting")
+    wait_if_asked(args)
     episode_fn = functools.partial(pile_episode, bodies=args.bodies, steps=args.steps)
     identity = DbIdentity("pile", "-", "benchmark")
     figures = {"load_average_1min_before": os.getloadavg()[0]}

@@ -16,22 +16,13 @@ import argparse
 import os
 import sys
 
-from benchmarks.bench_quiet import wait_for_quiet
+from benchmarks.bench_quiet import add_quiet_load_option, wait_if_asked
 from scenarios import shipped_names
 from workcell.bench_runner import RunnerConfig, seed_schedule
 from workcell.commands.bench import bench, scenario_identity
+from workcell.metrics import without_wall_clock
 from workcell.output import write_json
 from workcell.results_db import open_results_db
-
-WALL_CLOCK_FIELDS = {"wall_time_s", "stage_time_s"}
-
-
-def _strip_wall_clock(value):
-    if isinstance(value, dict):
-        return {k: _strip_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_FIELDS}
-    if isinstance(value, list):
-        return [_strip_wall_clock(v) for v in value]
-    return value
 
 
 def measure(scenario: str, episodes: int, first_seed: int, config: RunnerConfig) -> dict:
@@ -47,11 +38,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scenarios", default=",".join(shipped_names()))
     parser.add_argument("--dask", action="store_true", help="also run a 2-worker Dask LocalCluster")
     parser.add_argument("--json", metavar="PATH")
-    parser.add_argument("--quiet-load", type=float, default=None, metavar="L",
-                        help="first wait (up to 10 min) until the 1-minute load average is below L")
+    add_quiet_load_option(parser)
     args = parser.parse_args(argv)
-    if args.quiet_load is not None:
-        print(f"load average {wait_for_quiet(args.quiet_load, 600.0):.2f} when starting")
+    wait_if_asked(args)
 
     figures: dict[str, dict] = {}
     for scenario in [s for s in args.scenarios.split(",") if s]:
@@ -59,7 +48,7 @@ def main(argv: list[str] | None = None) -> int:
         one = measure(scenario, args.episodes, args.seed, RunnerConfig("process", 1))
         two = measure(scenario, args.episodes, args.seed, RunnerConfig("process", 2))
         load_after = os.getloadavg()
-        same_1_2 = _strip_wall_clock(one["episodes"]) == _strip_wall_clock(two["episodes"])
+        same_1_2 = without_wall_clock(one["episodes"]) == without_wall_clock(two["episodes"])
         row = {
             "episodes": args.episodes,
             "episodes_per_hour_1_worker": one["episodes_per_hour"],
@@ -78,7 +67,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.dask:
             dask = measure(scenario, args.episodes, args.seed, RunnerConfig("dask", 2))
             row["episodes_per_hour_dask_2_workers"] = dask["episodes_per_hour"]
-            row["identical_dask_vs_process"] = _strip_wall_clock(dask["episodes"]) == _strip_wall_clock(
+            row["identical_dask_vs_process"] = without_wall_clock(dask["episodes"]) == without_wall_clock(
                 two["episodes"]
             )
         figures[scenario] = row

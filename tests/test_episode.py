@@ -9,21 +9,14 @@ from pathlib import Path
 import pytest
 from conftest import REPO, run_cli
 
+from workcell.metrics import without_wall_clock
+
 SMALL = REPO / "tests" / "data" / "apple_small.toml"
-WALL_CLOCK_FIELDS = {"wall_time_s", "stage_time_s", "wall_time_s_per_pick_median", "realtime_factor"}
 CONTRACT_FRUIT_FIELDS = {
     "id", "species", "true_diameter_m", "estimated_diameter_m", "configuration", "attempts", "outcome",
     "grade_true", "grade_assigned", "max_contact_force_n", "max_contact_pressure_pa", "cycle_time_s",
 }
 OUTCOMES = {"picked", "dropped", "damaged", "missed", "unreachable", "not_detected"}
-
-
-def _without_wall_clock(value):
-    if isinstance(value, dict):
-        return {k: _without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_FIELDS}
-    if isinstance(value, list):
-        return [_without_wall_clock(v) for v in value]
-    return value
 
 
 def _run(tmp_path: Path, scenario: Path | str, seed: int, name: str, *extra: str) -> dict:
@@ -61,7 +54,7 @@ def test_episode_json_contract_and_picks(small_run):
 
 def test_same_seed_gives_identical_json_apart_from_wall_clock(small_run, tmp_path):
     again = _run(tmp_path, SMALL, 1, "again")
-    assert _without_wall_clock(again) == _without_wall_clock(small_run)
+    assert without_wall_clock(again) == without_wall_clock(small_run)
 
 
 def _variant(tmp_path: Path, name: str, replacements: dict[str, str]) -> Path:

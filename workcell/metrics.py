@@ -96,3 +96,18 @@ def summarize(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "wall_time_s": wall_s,
         "realtime_factor": sim_s / wall_s if wall_s > 0 else None,
     }
+
+
+WALL_CLOCK_FIELDS = frozenset({"wall_time_s", "stage_time_s", "wall_time_s_per_pick_median", "realtime_factor",
+                               "episodes_per_hour"})
+"""Result fields that depend on the machine's speed and load; everything else is fixed by the seed."""
+
+
+def without_wall_clock(value: Any) -> Any:
+    """A copy of an episode or bench document without :data:`WALL_CLOCK_FIELDS` (at any depth): what the
+    same seed must reproduce bit for bit."""
+    if isinstance(value, Mapping):
+        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_FIELDS}
+    if isinstance(value, list | tuple):
+        return [without_wall_clock(v) for v in value]
+    return value
