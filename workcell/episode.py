@@ -200,8 +200,11 @@ class Episode:
         self.false_positive_count = 0
         self.wall_t0 = time.perf_counter()
         self.sim_t0 = self.sim.sim_time_s
-        ready = self.robot.spec.keyframes["ready"]
-        self.robot.set_arm_q(ready)  # the episode starts with the arm at its ready pose
+        from workcell.motion import command
+
+        start = self._clear_start()
+        self.robot.set_arm_q(start)  # the episode starts with the arm at its ready pose,
+        command(self.robot, start, np.zeros_like(start))  # and the servos hold it there (not the load pose)
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         self._settle(0.5)
         if self.video_path is not None:
@@ -212,6 +215,29 @@ class Episode:
                                        renderer=self.renderer.flag,
                                        follow=lambda: self.robot.tcp_pose().position_m)
         self._bin_q: dict[str, np.ndarray] = {}
+
+    def _clear_start(self) -> np.ndarray:
+        """The "ready" keyframe, unless this seed's wood reaches into it (a spur in front of the forearm
+        made every plan of two apple seeds start in collision): then the same posture at the nearest
+        clear lift height, or another keyframe. Checked in the planning world with the travel hand."""
+        keyframes = self.robot.spec.keyframes
+        postures = [np.asarray(keyframes["ready"], dtype=float)]
+        postures += [np.asarray(q, dtype=float) for name, q in keyframes.items() if name != "ready"]
+        lo, hi = self.robot.arm_lower[0], self.robot.arm_upper[0]
+        checker = self.mover.checker()
+        checker.set_hand_q(self.hand.preshape_q(TRAVEL_CONFIGURATION))
+        try:
+            with checker.session():
+                for posture in postures:
+                    for dz in (0.0, 0.15, -0.15, 0.3, -0.3, 0.5, 0.7, 1.0):
+                        q = posture.copy()
+                        q[0] = float(np.clip(q[0] + dz, lo, hi))
+                        if checker.is_valid(q):
+                            return q
+        finally:
+            checker.close()
+        log.warning("seed %d: no collision-free start posture found; starting at the ready pose", self.seed)
+        return postures[0]
 
     def close(self) -> None:
         if self.video is not None:
@@ -384,7 +410,7 @@ class Episode:
             # are kept for a second pass (the wrist look may still move the fruit's estimated centre).
             blocked_lines, move = [], None
             for a in approaches:
-                res = self.mover.ik(checker, a.pre_grasp, [self.robot.arm_q(), *self._ik_seeds()])
+                res = self.mover.ik(checker, a.pre_grasp, [self.mover.current_q(), *self._ik_seeds()])
                 if not res.ok:
                     continue
                 if not self._approach_is_open(checker, res.q, likely, centre, m.diameter_m, a, allowance):
@@ -458,7 +484,7 @@ class Episode:
                      if fruit_body is not None else None)
         checker = self.mover.checker(allowed=self._fruit_touching_robot(), target=allowance)
         try:
-            path, why = self.mover.straight(checker, self.robot.arm_q(), target.approach.pre_grasp)
+            path, why = self.mover.straight(checker, self.mover.current_q(), target.approach.pre_grasp)
         finally:
             checker.close()
         if path is None:
@@ -481,7 +507,7 @@ class Episode:
         allowance = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
         checker = self.mover.checker(allowed=self._neighbours_of(centre), target=allowance)
         try:
-            path, why = self.mover.straight(checker, self.robot.arm_q(), grasp)
+            path, why = self.mover.straight(checker, self.mover.current_q(), grasp)
         finally:
             checker.close()
         if path is None:
@@ -504,7 +530,7 @@ class Episode:
         try:
             for pull_m in (PULL_BACK_M, 0.5 * PULL_BACK_M):  # a shorter pull where the full one is blocked
                 back = TcpPose(grasp.position_m - chosen.approach_world * pull_m, grasp.quaternion_xyzw)
-                path, why = self.mover.straight(checker, self.robot.arm_q(), back)
+                path, why = self.mover.straight(checker, self.mover.current_q(), back)
                 if path is not None:
                     break
         finally:
@@ -660,7 +686,7 @@ class Episode:
         try:
             # The rack rides the carriage, so the arm joints over a bin do not depend on the lift: keep the
             # lift where it is and reuse the bin's arm posture, re-solving only if it collides here.
-            lift = float(self.robot.arm_q()[0])
+            lift = float(self.mover.current_q()[0])
             q_goal = None
             cached = self._bin_q.get(grade)
             if cached is not None:

@@ -45,6 +45,8 @@ CORNER_BLEND_S = 0.02
 """The arm servos spread a waypoint's velocity jump over this long (see planning.timing): the dense
 Cartesian approach and pull-and-twist paths bend a little at every waypoint, and with the strict
 one-step bound they crawled (a 10 cm pull with a quarter turn took 1.2 s)."""
+LIMIT_TOLERANCE = 0.005
+"""Joint positions this close past a limit (rad, or m for the lift) count as at the limit."""
 WEIGH_SETTLE_S = 0.15
 """Hold still this long before reading the wrist force-torque sensor."""
 
@@ -155,8 +157,17 @@ class Mover:
         out.sort(key=lambda q: float(np.sum(np.abs(q - reference_q)[1:]) + 2.0 * abs(q[0] - reference_q[0])))
         return out
 
+    def current_q(self) -> np.ndarray:
+        """The arm's joint positions, projected into the joint limits when within LIMIT_TOLERANCE of
+        them: a servo driven to a limit (the lift to its lowest point) settles a fraction of a
+        millimetre past it, and a start "outside the joint limits" then failed every later plan."""
+        q = self.robot.arm_q()
+        lo, hi = self.robot.arm_lower, self.robot.arm_upper
+        clipped = np.clip(q, lo, hi)
+        return clipped if float(np.max(np.abs(clipped - q))) <= LIMIT_TOLERANCE else q
+
     def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray, escape: bool = True) -> MoveResult:
-        start = self.robot.arm_q()
+        start = self.current_q()
         with self.clock.timed("planning"), checker.session():
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
                           planner=self.cfg.name, time_limit_s=self.cfg.time_limit_s,
@@ -180,7 +191,7 @@ class Mover:
         norm = float(np.linalg.norm(back))
         direction = (back / norm if norm > 1e-6 else np.zeros(3)) + np.array([0.0, 0.0, 0.5])
         target = TcpPose(pose.position_m + distance_m * direction / np.linalg.norm(direction), pose.quaternion_xyzw)
-        path, _ = self.straight(checker, self.robot.arm_q(), target, check=False)
+        path, _ = self.straight(checker, self.current_q(), target, check=False)
         if path is None:
             return False
         self.execute(path, velocity_scale=0.3)
