@@ -68,8 +68,10 @@ def _variant(tmp_path: Path, name: str, replacements: dict[str, str]) -> Path:
 
 
 def test_planner_timeouts_are_recorded_and_the_run_goes_on(tmp_path):
-    # no straight joint-space shortcut, and the planner stopped by the clock almost at once
-    scenario = _variant(tmp_path, "no_time", {"time_limit_s = 1.0": "time_limit_s = 0.0001\ntry_direct = false"})
+    # no straight joint-space shortcut, and a planner that only stops on the clock (PRM: RRTConnect runs on
+    # an iteration budget and joins two trees across open space within a millisecond), given 0.1 ms
+    scenario = _variant(tmp_path, "no_time", {'name = "RRTConnect"\ntime_limit_s = 1.0':
+                                              'name = "PRM"\ntime_limit_s = 0.0001\ntry_direct = false'})
     doc = _run(tmp_path, scenario, 2, "timeouts")
     fruits = doc["episodes"][0]["fruits"]
     assert len(fruits) == 5

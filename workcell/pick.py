@@ -180,21 +180,41 @@ class Mover:
             return MoveResult(False, f"plan:{result.failure.value}: {result.reason}")
         return self.execute(result.path_q)
 
-    def escape(self, checker: CollisionChecker, distance_m: float = 0.06) -> bool:
+    def escape(self, checker: CollisionChecker) -> bool:
         """Out of a start state the planner calls colliding (a brushed spur, a fruit pressed on the hand,
-        within the planning world's inflation): a short straight move back toward the platform and up,
-        checked only by IK, then the planner gets another go. True when the move was made."""
+        within the planning world's inflation): a short straight TCP move, checked only by IK, to the
+        first nearby state that is free: back toward the platform and up first, then back, up, down and
+        sideways, 6 then 12 cm. If none is free, the first move is made anyway (it usually frees the hand
+        as the brushed fruit swings away). Then the planner gets another go. True when a move was made.
+
+        One try straight back and up was not enough: on one apple seed the arm stayed stuck against a
+        spur and the 30 fruit after it all failed "start in collision"."""
         pose = self.robot.tcp_pose()
         shoulder = self.robot.link_pose("shoulder_link").position_m
         back = shoulder - pose.position_m
         back[2] = 0.0
         norm = float(np.linalg.norm(back))
-        direction = (back / norm if norm > 1e-6 else np.zeros(3)) + np.array([0.0, 0.0, 0.5])
-        target = TcpPose(pose.position_m + distance_m * direction / np.linalg.norm(direction), pose.quaternion_xyzw)
-        path, _ = self.straight(checker, self.current_q(), target, check=False)
-        if path is None:
+        back = back / norm if norm > 1e-6 else np.array([-1.0, 0.0, 0.0])
+        up = np.array([0.0, 0.0, 1.0])
+        side = np.cross(up, back)
+        directions = [back + 0.5 * up, back, up, back - 0.5 * up, side, -side, -up]
+        fallback = None
+        for distance_m in (0.06, 0.12):
+            for d in directions:
+                target = TcpPose(pose.position_m + distance_m * d / np.linalg.norm(d), pose.quaternion_xyzw)
+                path, _ = self.straight(checker, self.current_q(), target, check=False)
+                if path is None:
+                    continue
+                if fallback is None:
+                    fallback = path
+                with checker.session():
+                    free = checker.is_valid(path[-1])
+                if free:
+                    self.execute(path, velocity_scale=0.3)
+                    return True
+        if fallback is None:
             return False
-        self.execute(path, velocity_scale=0.3)
+        self.execute(fallback, velocity_scale=0.3)
         return True
 
     def execute(self, path_q: np.ndarray, *, abort_if: Callable[[], bool] | None = None,
