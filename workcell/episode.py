@@ -399,11 +399,12 @@ class Episode:
             self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         centre = np.asarray(m.centre_world_m, dtype=float)
         fruit_body = self._body_near(centre)
-        likely = self.choose(target.percept).configurations[0]  # the wrist look may still change it
+        ranked = self.choose(target.percept).configurations[:self.scenario.episode.max_attempts]
+        likely = ranked[0]  # the wrist look may still change it
         # No contact with the target on the way to the pre-grasp pose: a path that grazes it there pushes
         # it off its stem (the fingers sweep sideways past it). Only the straight approach may touch it.
         checker = self.mover.checker(allowed=self._fruit_touching_robot())
-        allowance = TargetAllowance(fruit_body, centre, m.diameter_m / 2 + 0.10) if fruit_body is not None else None
+        allowance = self._target_allowance(fruit_body, centre, m.diameter_m / 2)
         try:
             # The most open direction first; the first whose pre-grasp pose has a verified IK solution, a
             # straight line into the canopy and a planned path wins. Directions with IK but a blocked line
@@ -424,10 +425,9 @@ class Episode:
                 # Blocked for the likely configuration: directions where another configuration the
                 # paper's loop would try has an open line come first (then the attempts that would only
                 # meet a blocked line cost no motion), the rest after.
-                ranked = self.choose(target.percept).configurations[1:self.scenario.episode.max_attempts]
                 blocked_lines.sort(key=lambda item: not any(
                     self._approach_is_open(checker, item[1], c, centre, m.diameter_m, item[0], allowance)
-                    for c in ranked))
+                    for c in ranked[1:]))
                 for a, q in blocked_lines:
                     move = self.mover.plan_to(checker, q)
                     if move.ok:
@@ -480,8 +480,7 @@ class Episode:
         self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
         m = target.percept.measurement
         fruit_body = self._body_near(target.centre_m)
-        allowance = (TargetAllowance(fruit_body, target.centre_m, m.diameter_m / 2 + 0.10)
-                     if fruit_body is not None else None)
+        allowance = self._target_allowance(fruit_body, target.centre_m, m.diameter_m / 2)
         checker = self.mover.checker(allowed=self._fruit_touching_robot(), target=allowance)
         try:
             path, why = self.mover.straight(checker, self.mover.current_q(), target.approach.pre_grasp)
@@ -504,7 +503,7 @@ class Episode:
         self.hand.preshape(configuration, self.sim)  # the arm holds still meanwhile: the tare is at rest
         tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
         grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
-        allowance = TargetAllowance(fruit_body, centre, radius + 0.10) if fruit_body is not None else None
+        allowance = self._target_allowance(fruit_body, centre, radius)
         checker = self.mover.checker(allowed=self._neighbours_of(centre), target=allowance)
         try:
             path, why = self.mover.straight(checker, self.mover.current_q(), grasp)
@@ -572,11 +571,10 @@ class Episode:
         fruit_in_tcp = grasp.rotation().T @ (centre - grasp.position_m)  # where the hand holds the fruit
         placed = self._place(grade, fruit_body, fruit_in_tcp, radius)
         self._mark(target, "place")
-        if placed.ok:
-            target.released_at_s = self.sim.sim_time_s
         if not placed.ok:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "place", placed.reason)
+        target.released_at_s = self.sim.sim_time_s
         return AttemptResult(configuration, True, "done")
 
     def _mark(self, target: Target, stage: str) -> None:
@@ -737,6 +735,12 @@ class Episode:
                     if pt[8] < 0.0 and pt[2] in fruit_ids}
         return tuple(sorted(touching))
 
+    @staticmethod
+    def _target_allowance(fruit_body: int | None, centre_m: np.ndarray, radius_m: float) -> TargetAllowance | None:
+        """The target fruit may be touched while the TCP is within 10 cm of its surface (the straight
+        approach, the grasp, the way back to the pre-grasp pose), never elsewhere."""
+        return None if fruit_body is None else TargetAllowance(fruit_body, centre_m, radius_m + 0.10)
+
     def _neighbours_of(self, centre_m: np.ndarray, within_m: float = NEIGHBOUR_RADIUS_M) -> tuple[int, ...]:
         """Hanging fruit whose centres lie within ``within_m`` of ``centre_m``: on the straight approach
         and pull-back the fingers may brush them aside (they swing on their stems, as a picker's hand
@@ -796,8 +800,7 @@ class Episode:
             if progress is not None:
                 progress(record)
         self._finish_current()
-        self.land(wait=True)
-        return self.result()
+        return self.result()  # which waits for the last fruit to land
 
     def result(self) -> EpisodeResult:
         self.land(wait=True)
