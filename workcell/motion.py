@@ -75,6 +75,13 @@ def follow(robot: Robot, sim: Simulation, trajectory: Trajectory, *, settle_s: f
     n = max(1, int(np.ceil(trajectory.duration_s / dt)))
     max_err = max_lag = 0.0
     tcp_in_flange = flange_from_tcp(robot)
+    tcp_at: dict[int, np.ndarray] = {}  # commanded TCP per sample: consecutive windows overlap
+
+    def commanded_tcp(j: int) -> np.ndarray:
+        if j not in tcp_at:
+            tcp_at[j] = _tcp_of(robot, qs[j], tcp_in_flange)
+        return tcp_at[j]
+
     for k in range(1, n + 1):
         t = min(k * dt, trajectory.duration_s)
         i = int(np.searchsorted(times, t, side="left"))
@@ -84,7 +91,7 @@ def follow(robot: Robot, sim: Simulation, trajectory: Trajectory, *, settle_s: f
         if k % measure_every == 0:
             tcp = robot.tcp_pose().position_m
             lo, hi = max(0, i - LAG_WINDOW_STEPS), min(len(qs), i + LAG_WINDOW_STEPS + 1)
-            window = [_tcp_of(robot, qs[j], tcp_in_flange) for j in range(lo, hi)]
+            window = [commanded_tcp(j) for j in range(lo, hi)]
             max_lag = max(max_lag, float(np.linalg.norm(tcp - window[i - lo])))
             max_err = max(max_err, _distance_to_polyline(tcp, window))
         if abort_if is not None and abort_if():

@@ -198,11 +198,11 @@ class Mover:
         up = np.array([0.0, 0.0, 1.0])
         side = np.cross(up, back)
         directions = [back + 0.5 * up, back, up, back - 0.5 * up, side, -side, -up]
-        fallback = None
+        start, fallback = self.current_q(), None
         for distance_m in (0.06, 0.12):
             for d in directions:
                 target = TcpPose(pose.position_m + distance_m * d / np.linalg.norm(d), pose.quaternion_xyzw)
-                path, _ = self.straight(checker, self.current_q(), target, check=False)
+                path, _ = self.straight(checker, start, target, check=False)
                 if path is None:
                     continue
                 if fallback is None:
