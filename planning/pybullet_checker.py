@@ -280,7 +280,8 @@ class CollisionChecker:
     def set_hand_q(self, joint_q: dict[int, float]) -> None:
         """Put the twin's hand joints (robot joint index -> position) where the real hand is not yet:
         to check a motion with the shape the hand will have then (e.g. an approach after a preshape)."""
-        joints = [j for j in joint_q if j in set(self._hand_joints)]
+        hand = set(self._hand_joints)
+        joints = [j for j in joint_q if j in hand]
         if joints:
             p.resetJointStatesMultiDof(self.twin_id, joints, [[float(joint_q[j])] for j in joints],
                                        physicsClientId=self.client)
