@@ -12,6 +12,7 @@ directions (in, up, down, left, right): 25 directions leave a third as many frui
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass
@@ -46,6 +47,24 @@ class FreeSpaceSettings:
     through the centre, above the fruit, are its stem (1.5 mm radius, plus fit error), not an obstacle."""
     stem_length_max_m: float = 0.04
     """How far above the fruit's top its own stem can reach (longest stems are ~30 mm)."""
+    hidden_spur: bool = False
+    """A fruit hangs from a spur: a straight stick from its stem's top to wood at or above it. Foliage
+    often hides it, and then the depth image shows no obstacle where there is one. With this, every
+    straight path from the stem's top that the camera cannot rule out (hidden all the way from the top,
+    never seen through) is where the spur may run, and blocks the hand's cylinders it enters. False
+    trusts unseen space as free (the old behaviour)."""
+    spur_drop_max_m: float = 0.03
+    """How far below the stem's top a spur may end (it grows to wood at or above the fruit)."""
+    spur_radius_m: float = 0.006
+    """The spur's radius: it blocks a cylinder it comes this close to."""
+    spur_reach_m: float = 0.26
+    """How far from the stem's top the spur is followed (the hand's cylinder reaches no further)."""
+    spur_rays: int = 96
+    """Straight paths from the stem's top tried for the spur (over the sphere, Fibonacci spaced)."""
+    spur_step_m: float = 0.012
+    """Spacing of the samples along each path."""
+    unseen_margin_m: float = 0.01
+    """A sample is seen through when the surface on its pixel lies this much behind it."""
 
 
 AZIMUTH_NAMES = ("up", "up_left", "left", "down_left", "down", "down_right", "right", "up_right")
@@ -113,6 +132,20 @@ def _clearances(points_world: np.ndarray, centre_world: np.ndarray, radius_m: fl
     return np.where(np.isfinite(first), np.maximum(0.0, first - radius_m), free)
 
 
+@functools.lru_cache(maxsize=16)
+def _ray_samples(rays: int, reach_m: float, step_m: float) -> np.ndarray:
+    """(rays, steps, 3) points along straight paths from the origin, Fibonacci-spaced over the sphere."""
+    i = np.arange(rays) + 0.5
+    z = 1.0 - 2.0 * i / rays
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    r = np.sqrt(1.0 - z * z)
+    unit = np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
+    along = np.arange(step_m, reach_m + 1e-9, step_m)
+    samples = unit[:, None, :] * along[None, :, None]
+    samples.setflags(write=False)
+    return samples
+
+
 class FrameCloud:
     """The frame's surface points in the world, computed once per frame for every fruit's free space.
 
@@ -138,6 +171,7 @@ class FrameCloud:
         r, t = pose[:3, :3], pose[:3, 3]
         self.points = np.stack([x, y, z], axis=-1) @ r.T + t  # (h, w, 3), world
         self.usable = np.isfinite(depth)
+        self.depth_m = depth  # strided, for the unseen-space test
         if self.settings.ignore_leaves:
             chroma, _ = chromaticity(frame.rgb[::s, ::s])
             leaf, _ = chromaticity(np.asarray(self.settings.leaf_colour_rgb, dtype=np.float32))
@@ -158,9 +192,37 @@ class FrameCloud:
         cam_pos = self.frame.world_from_camera[:3, 3]
         names, directions = _approach_array(centre_world, cam_pos, tuple(settings.tilts_deg), settings.azimuth_count)
         clearance = _clearances(points, centre_world, radius_m, directions, settings)
+        if settings.hidden_spur:
+            top = centre_world + (0.0, 0.0, outer_m + 0.005)
+            spur = self._spur_space(top, centre_world, own_ball_m)
+            spur_settings = dataclasses.replace(settings, hand_radius_m=settings.hand_radius_m + settings.spur_radius_m)
+            clearance = np.minimum(clearance, _clearances(spur, centre_world, radius_m, directions, spur_settings))
         free = clearance >= settings.approach_length_m - radius_m - 1e-9
         return tuple(ApproachClearance(name, tuple(d), c, f) for name, d, c, f
                      in zip(names, directions.tolist(), clearance.tolist(), free.tolist(), strict=True))
+
+    def _spur_space(self, top_world: np.ndarray, centre_world: np.ndarray, own_ball_m: float) -> np.ndarray:
+        """(P, 3) world points where the fruit's hidden spur may run: along every straight path from the
+        stem's top ``top_world``, the samples before the first one the camera sees through (a seen
+        surface, such as the spur itself, does not stop the path), no lower than the spur may end,
+        outside the fruit's own ball."""
+        settings, frame, s = self.settings, self.frame, self.STRIDE
+        world = top_world + _ray_samples(settings.spur_rays, settings.spur_reach_m, settings.spur_step_m)
+        camera_from_world = invert_pose(frame.world_from_camera)
+        cam = world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3]
+        k = frame.intrinsic_cv
+        z = cam[..., 2]
+        z_safe = np.maximum(z, 1e-6)  # samples behind the camera are outside the image anyway
+        h, w = self.depth_m.shape
+        col = np.floor(np.clip((k[0, 0] * cam[..., 0] / z_safe + k[0, 2]) / s + 0.5, -1, w)).astype(np.int64)
+        row = np.floor(np.clip((k[1, 1] * cam[..., 1] / z_safe + k[1, 2]) / s + 0.5, -1, h)).astype(np.int64)
+        inside = (z > 0.0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        seen_depth = self.depth_m[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
+        seen_through = inside & (seen_depth > z + settings.unseen_margin_m)
+        possible = np.cumprod(~seen_through, axis=1, dtype=bool)
+        possible &= world[..., 2] >= top_world[2] - settings.spur_drop_max_m
+        possible &= ((world - centre_world) ** 2).sum(axis=-1) > own_ball_m**2
+        return world[possible]
 
     def _points_near(self, own: Detection, centre_world: np.ndarray) -> np.ndarray:
         """World points that can reach the hand's cylinders, minus the fruit's own pixels."""
