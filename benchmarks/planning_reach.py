@@ -1,8 +1,9 @@
 """Reach-query planning benchmark on every shipped scenario (issue 6's must-show figures).
 
 ``python -m benchmarks.planning_reach [--queries 100] [--planners RRTConnect,RRT*,PRM,KPIECE1,BIT*]
-[--time-limit 1] [--json PATH]`` runs ``workcell plan-bench``'s query set per scenario and prints, per
-planner: solved fraction, median / p90 planning time (simplification and the 5 mm re-check included),
+[--time-limit 1] [--goals K] [--json PATH]`` runs ``workcell plan-bench``'s query set per scenario and prints, per
+planner: solved fraction, median / p90 query time (building the goal set, planning, simplification and the
+5 mm re-check included),
 median collision checks, and the same times as CPU time of this process (what one quiet core would take;
 wall time on a shared machine includes waiting for a core). Timings depend on machine load.
 """
@@ -27,13 +28,15 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--sim-world", action="store_true",
                         help="check in the simulated world itself (the old way) instead of a planning world")
+    parser.add_argument("--goals", type=int, default=None,
+                        help="goals per query (the query's goal + other lift heights); 1 = the query's goal alone")
     parser.add_argument("--json", default=None)
     args = parser.parse_args(argv)
     planners = [name.strip() for name in args.planners.split(",")]
     figures = {}
     for scenario in args.scenarios.split(","):
         doc, _, _, total = reach_benchmark(scenario, args.queries, planners, args.time_limit, args.seed,
-                                              planning_world=not args.sim_world)
+                                              planning_world=not args.sim_world, max_goals=args.goals)
         figures[scenario] = {}
         for name, s in doc["planners"].items():
             checks = [r["validity_checks"] for r in s["runs"]]

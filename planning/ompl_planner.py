@@ -114,6 +114,18 @@ class _GuardedValidity:
             return False
 
 
+def _as_goal_set(value: object, dof: int) -> np.ndarray:
+    """``goal_q`` as a (K, dof) array: one goal (a vector) or a goal set (K rows), K >= 1."""
+    arr = np.array(value, dtype=float)  # a copy: bounds clipping below must not touch the caller's array
+    if arr.ndim == 1:
+        return _as_vector(arr, dof, "goal_q")[None, :]
+    if arr.ndim != 2 or arr.shape[1] != dof or arr.shape[0] == 0:
+        raise ValueError(f"goal_q must be {dof} values or a (K, {dof}) goal set, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError("goal_q contains NaN or infinity")
+    return arr
+
+
 def _as_vector(value: object, dof: int | None, what: str) -> np.ndarray:
     arr = np.asarray(value, dtype=float)
     if arr.ndim != 1 or (dof is not None and arr.shape[0] != dof) or arr.shape[0] == 0:
@@ -153,7 +165,7 @@ REPAIRS = 2
 
 def plan(
     start_q: Sequence[float],
-    goal_q: Sequence[float],
+    goal_q: Sequence[float] | np.ndarray,
     is_valid: ValidityFn,
     lower: Sequence[float],
     upper: Sequence[float],
@@ -175,7 +187,14 @@ def plan(
     verify_is_valid: ValidityFn | None = None,
     tcp_position_m: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> PlanResult:
-    """Plan a collision-free joint-space path from ``start_q`` to ``goal_q``.
+    """Plan a collision-free joint-space path from ``start_q`` to ``goal_q``, one goal or any of a goal set.
+
+    ``goal_q`` is one configuration (``dof`` values) or a goal set, a ``(K, dof)`` array: e.g. several
+    verified IK solutions of one TCP pose (the lift makes the arm redundant). Goals outside the limits or
+    in collision are dropped (all of them: ``GOAL_OUT_OF_BOUNDS`` / ``GOAL_IN_COLLISION``); OMPL gets the
+    rest as one ``GoalStates`` goal, which RRTConnect grows its goal tree from in the given order (so put
+    the preferred goal first); with ``try_direct`` the direct motion to each goal is tried in that order.
+    The path ends exactly on the goal it reached: ``result.goal_index`` is its row in ``goal_q``.
 
     Motion checking, two ways:
 
@@ -221,7 +240,7 @@ def plan(
         dof = lower_v.shape[0]
         upper_v = _as_vector(upper, dof, "upper")
         start_v = _as_vector(start_q, dof, "start_q")
-        goal_v = _as_vector(goal_q, dof, "goal_q")
+        goals_v = _as_goal_set(goal_q, dof)
         if np.any(upper_v <= lower_v):
             raise ValueError("every upper limit must exceed its lower limit")
         if name is None:
@@ -272,16 +291,31 @@ def plan(
     start_v, start_out = _check_bounds(start_v, lower_v, upper_v)
     if start_out:
         return failed(PlanFailure.START_OUT_OF_BOUNDS, f"start outside the joint limits at joints {start_out}")
-    goal_v, goal_out = _check_bounds(goal_v, lower_v, upper_v)
-    if goal_out:
+    in_bounds: list[int] = []
+    goal_out: list[int] = []
+    for k in range(len(goals_v)):
+        goals_v[k], outside = _check_bounds(goals_v[k], lower_v, upper_v)
+        if outside:
+            goal_out = goal_out or outside
+        else:
+            in_bounds.append(k)
+    if not in_bounds:
         return failed(PlanFailure.GOAL_OUT_OF_BOUNDS, f"goal outside the joint limits at joints {goal_out}")
 
     if not guard(start_v):
         return checker_error() or failed(PlanFailure.START_IN_COLLISION, "the start configuration is in collision")
-    if not guard(goal_v):
-        return checker_error() or failed(PlanFailure.GOAL_IN_COLLISION, "the goal configuration is in collision")
+    goal_rows = []
+    for k in in_bounds:
+        if guard(goals_v[k]):
+            goal_rows.append(k)
+        elif (err := checker_error()) is not None:
+            return err
+    if not goal_rows:
+        what = "the goal configuration is" if len(goals_v) == 1 else f"all {len(in_bounds)} goals in bounds are"
+        return checker_error() or failed(PlanFailure.GOAL_IN_COLLISION, f"{what} in collision")
+    goal_set = goals_v[goal_rows]
 
-    plan_lower, plan_upper = _planning_bounds(start_v, goal_v, lower_v, upper_v, window_rad)
+    plan_lower, plan_upper = _planning_bounds(start_v, goal_set, lower_v, upper_v, window_rad)
     counted = max_iterations is not None and not PLANNERS[name].threaded
     wall_s = time_limit_s * (WALL_CLOCK_SAFETY_FACTOR if counted else 1.0)
     deadline = t0 + wall_s
@@ -292,7 +326,7 @@ def plan(
         budget_s = deadline - time.perf_counter()
         if budget_s <= 0:
             break
-        problem = _Problem(start_v, goal_v, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
+        problem = _Problem(start_v, goal_set, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
                            None if step is None else arms, step, lever_arms_at_m if step is not None else None,
                            (range_m or DEFAULT_RANGE_M) if step is not None else None, simplify,
                            seed + attempt, max_iterations if counted else None, simplify_steps, try_direct)
@@ -312,7 +346,8 @@ def plan(
                               f"({solved.status})", solved.status)
             break
         path_q = solved.path_q
-        path_q[0], path_q[-1] = start_v, goal_v  # exact endpoints (OMPL copies them; keep them bit-exact)
+        reached = int(np.argmin(np.sum(np.abs(goal_set - path_q[-1]), axis=1)))  # the goal OMPL copied
+        path_q[0], path_q[-1] = start_v, goal_set[reached]  # exact endpoints (keep them bit-exact)
         check = None
         if tcp_position_m is not None:
             check = recheck_path_tcp(path_q, verifier, tcp_position_m, verify_tcp_step_m)
@@ -326,7 +361,7 @@ def plan(
                 planner=label, path_length=_length(path_q), simplify_time_s=simplify_time_s,
                 raw_path_length=solved.raw_length, validity_checks=checks(), status=solved.status,
                 iterations=iterations, recheck_checks=0 if check is None else check.checks,
-                simplify_checks=simplify_checks,
+                simplify_checks=simplify_checks, goal_index=goal_rows[reached], goals=len(goal_rows),
             )
         failure_text = (f"path segment {check.segment_index} collides when re-checked at "
                         f"{verify_tcp_step_m * 1000:g} mm TCP resolution")
@@ -337,21 +372,23 @@ def plan(
     return failed(PlanFailure.PATH_INVALID, failure_text or f"no path passed the re-check within {wall_s:g} s")
 
 
-def _planning_bounds(start_v: np.ndarray, goal_v: np.ndarray, lower_v: np.ndarray, upper_v: np.ndarray,
+def _planning_bounds(start_v: np.ndarray, goals_v: np.ndarray, lower_v: np.ndarray, upper_v: np.ndarray,
                      window_rad: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """The limits OMPL samples in: the joint limits, narrowed around start and goal for multi-turn joints."""
+    """The limits OMPL samples in: the joint limits, narrowed around start and goals for multi-turn joints."""
     if window_rad is None:
         return lower_v, upper_v
     multi_turn = (upper_v - lower_v) > 2 * math.pi + 1e-6
-    lo = np.where(multi_turn, np.maximum(lower_v, np.minimum(start_v, goal_v) - window_rad), lower_v)
-    hi = np.where(multi_turn, np.minimum(upper_v, np.maximum(start_v, goal_v) + window_rad), upper_v)
+    ends = np.vstack([start_v, goals_v])
+    lo = np.where(multi_turn, np.maximum(lower_v, ends.min(axis=0) - window_rad), lower_v)
+    hi = np.where(multi_turn, np.minimum(upper_v, ends.max(axis=0) + window_rad), upper_v)
     return lo, hi
 
 
 @dataclass(frozen=True)
 class _Problem:
     start_v: np.ndarray
-    goal_v: np.ndarray
+    goals_v: np.ndarray
+    """(K, dof): the goal set, preferred goal first."""
     lower_v: np.ndarray
     upper_v: np.ndarray
     info: PlannerInfo
@@ -497,17 +534,30 @@ def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
     si.setup()
 
     start = si.allocState()
-    goal = si.allocState()
     for j in range(dof):
         start[j] = float(pr.start_v[j] * scale[j])
-        goal[j] = float(pr.goal_v[j] * scale[j])
+    goal_states = []
+    for goal_v in pr.goals_v:
+        goal = si.allocState()
+        for j in range(dof):
+            goal[j] = float(goal_v[j] * scale[j])
+        goal_states.append(goal)
 
-    if pr.try_direct and si.checkMotion(start, goal):
-        path = np.stack([pr.start_v, pr.goal_v])
-        return _Solved(path, _length(path), 0.0, "Direct motion valid")
+    if pr.try_direct:
+        for goal_v, goal in zip(pr.goals_v, goal_states, strict=True):
+            if si.checkMotion(start, goal):
+                path = np.stack([pr.start_v, goal_v])
+                return _Solved(path, _length(path), 0.0, "Direct motion valid")
 
     ss = og.SimpleSetup(si)
-    ss.setStartAndGoalStates(start, goal)
+    if len(goal_states) == 1:
+        ss.setStartAndGoalStates(start, goal_states[0])
+    else:
+        goals = ob.GoalStates(si)
+        for goal in goal_states:
+            goals.addState(goal)
+        ss.setStartState(start)
+        ss.setGoal(goals)
     planner = getattr(og, pr.info.ompl_class)(si)
     if pr.range_m is not None and hasattr(planner, "setRange"):
         planner.setRange(float(pr.range_m))

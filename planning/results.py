@@ -61,6 +61,15 @@ class PlanResult:
     """The share of ``validity_checks`` spent re-checking the finished path at the fine TCP step."""
     iterations: int = 0
     """Planner iterations used (the deterministic budget counts these; 0 when OMPL's solver was not run)."""
+    goal_index: int = 0
+    """The row of the goal set (``plan``'s ``goal_q``) the path ends on; 0 for a single goal."""
+    goals: int = 1
+    """How many goals of the set were in bounds and collision-free (the ones OMPL planned to)."""
+
+    @property
+    def goal_q(self) -> np.ndarray:
+        """The goal the path reached (its last state); empty for a failure."""
+        return self.path_q[-1] if self.ok and len(self.path_q) else np.empty(0)
 
     @staticmethod
     def failed(failure: PlanFailure, reason: str, planner: str, dof: int, planning_time_s: float = 0.0,

@@ -9,6 +9,14 @@ family, as ``workcell.pick.Mover`` asks for it); solutions that wind a joint mor
 from "ready" (another elbow or wrist branch) are rejected. Fruit that have no such collision-free IK goal
 are out of reach and are not counted as queries. Every solved path is re-checked at 5 mm TCP
 resolution (in the planning world: against the inflated obstacles).
+
+Goal sets (``max_goals`` > 1, the default 4): the planner gets the query's goal and up to three more
+exact solutions of the same TCP pose at other lift heights (closed-form UR5e IK at lift offsets 0, -5,
++5, ... +-15 cm, the solution nearest "ready" at each, on the same branch, FK-verified and collision-free;
+:mod:`planning.goal_set`). Building the set is part of the query: its time is in the query's time.
+The query set itself (fruit, TCP pose) is the same as with one goal; so is each start, except after a
+query that ended on another goal of its set: the next query then starts where the arm is, on that goal
+(with one goal, the previous goal: as before).
 """
 
 from __future__ import annotations
@@ -42,6 +50,67 @@ class ReachQuery:
     start_q: np.ndarray
     goal_q: np.ndarray
     pregrasp_position_m: np.ndarray
+    quaternion_xyzw: np.ndarray
+
+
+class ClosedFormIK:
+    """Exact UR5e solutions of a TCP pose with the lift held at a given height (the arm's closed form, as
+    ``workcell.pick.Mover.analytic_seeds``), each shifted by whole turns nearest ``reference_q`` and sorted
+    nearest it first (arm joints); :meth:`reaches` verifies one by the checker's forward kinematics."""
+
+    POSITION_TOLERANCE_M = 1e-3
+    ORIENTATION_TOLERANCE_RAD = 1e-2
+
+    def __init__(self, robot, checker, reference_q: np.ndarray) -> None:
+        from workcell.motion import flange_from_tcp
+
+        self.robot = robot
+        self.checker = checker
+        self.reference_q = np.asarray(reference_q, dtype=float)
+        self.flange_from_tcp_inv = np.linalg.inv(flange_from_tcp(robot))
+
+    def solutions(self, position_m: np.ndarray, quat_xyzw: np.ndarray, lift_m: float) -> list[np.ndarray]:
+        import pybullet as p
+
+        from planning.ur_ik import nearest_equivalent, ur_ik
+        from urdf.generate import UR5E_DH, base_link_from_arm_base
+
+        world_from_tcp = np.eye(4)
+        world_from_tcp[:3, :3] = np.array(p.getMatrixFromQuaternion(np.asarray(quat_xyzw).tolist())).reshape(3, 3)
+        world_from_tcp[:3, 3] = position_m
+        world_from_arm_base = self.robot.world_from_base() @ base_link_from_arm_base(lift_m)
+        target = np.linalg.inv(world_from_arm_base) @ world_from_tcp @ self.flange_from_tcp_inv
+        lo, hi = self.checker.lower, self.checker.upper
+        out = []
+        for sol in ur_ik(target, [r.d_m for r in UR5E_DH], [r.a_m for r in UR5E_DH]):
+            q = nearest_equivalent(sol, self.reference_q[1:], lo[1:], hi[1:])
+            if q is not None:
+                out.append(np.concatenate([[lift_m], q]))
+        out.sort(key=lambda q: float(np.sum(np.abs(q - self.reference_q)[1:])))
+        return out
+
+    def reaches(self, q: np.ndarray, position_m: np.ndarray, quat_xyzw: np.ndarray) -> bool:
+        """Whether the checker's twin at ``q`` puts its TCP at the pose (the closed form is of the DH model)."""
+        from planning.ik import quaternion_angle_rad
+
+        pos, quat = self.checker.tcp_pose(q)
+        return (float(np.linalg.norm(pos - position_m)) <= self.POSITION_TOLERANCE_M
+                and quaternion_angle_rad(quat, quat_xyzw) <= self.ORIENTATION_TOLERANCE_RAD)
+
+
+@dataclass(frozen=True)
+class QueryRun:
+    """One planner's run on one query: the plan, the re-check verdict and what the whole query cost."""
+
+    query: ReachQuery
+    result: object
+    """The :class:`planning.PlanResult`."""
+    verified: bool
+    cpu_time_s: float
+    time_s: float
+    """Wall time of the query: building the goal set plus ``plan()``."""
+    goal_set_time_s: float
+    goal_set_checks: int
 
 
 def iteration_budget(planner: str) -> int | None:
@@ -77,14 +146,30 @@ def generate_queries(scene, checker, count: int, rng: np.random.Generator, max_a
         ik = solve_ik(checker, target, quat, [at_height, ready, start], rng, checker.is_valid, random_seeds=6)
         if not ik.ok or np.max(np.abs(ik.q - ready)[1:]) > BRANCH_LIMIT_RAD:
             continue
-        queries.append(ReachQuery(len(queries), fruit.id, start.copy(), ik.q, target))
+        queries.append(ReachQuery(len(queries), fruit.id, start.copy(), ik.q, target, np.asarray(quat, dtype=float)))
         start = ik.q
     return queries, tried
 
 
+def query_goal_set(query: ReachQuery, checker, closed_form: ClosedFormIK, ready: np.ndarray, max_goals: int):
+    """The goal set of a query's TCP pose: its goal first, then other lift heights (see the module text)."""
+    from planning.goal_set import build_goal_set
+
+    def on_branch(q: np.ndarray) -> bool:  # cheap test first: forward kinematics only for the survivors
+        return (bool(np.max(np.abs(q - ready)[1:]) <= BRANCH_LIMIT_RAD)
+                and closed_form.reaches(q, query.pregrasp_position_m, query.quaternion_xyzw))
+
+    return build_goal_set(query.goal_q, lambda lift: closed_form.solutions(query.pregrasp_position_m,
+                                                                           query.quaternion_xyzw, lift),
+                          checker.is_valid, checker.lower, checker.upper, max_goals=max_goals, accept=on_branch)
+
+
 def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_limit_s: float, seed: int, *,
-                    planning_world: bool = True, clearance_m: float = CLEARANCE_M):
+                    planning_world: bool = True, clearance_m: float = CLEARANCE_M, max_goals: int | None = None):
     """Run the benchmark; returns (summary document, benchlog PlannerRuns list, setup text, total time).
+
+    ``max_goals``: goals per query (the query's goal plus other lift heights of its TCP pose); 1 plans to
+    the query's goal alone; None is :data:`planning.goal_set.DEFAULT_MAX_GOALS`.
 
     ``planning_world``: check collisions in a separate planning world with obstacles inflated by
     ``clearance_m`` (the default); False checks in the simulated world itself (no clearance, 1 cm step).
@@ -93,12 +178,15 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
 
     from planning import CollisionChecker, plan, recheck_path_tcp
     from planning.benchlog import PlannerRuns, status_index
+    from planning.goal_set import DEFAULT_MAX_GOALS
     from workcell.planning_world import PlanningWorld
     from workcell.robot import disabled_collision_pairs
     from workcell.scenario import load_scenario
     from workcell.scene import build
     from workcell.sim import connect
 
+    if max_goals is None:
+        max_goals = DEFAULT_MAX_GOALS
     scenario = load_scenario(scenario_name)
     started = time.perf_counter()
     client = connect()
@@ -114,6 +202,8 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         motion_step_m = options["motion_step_m"]
         with checker.session():
             query_list, tried = generate_queries(scene, checker, queries, rng)
+            ready = np.asarray(robot.spec.keyframes["ready"], dtype=float)
+            closed_form = ClosedFormIK(robot, checker, ready)
             results = {}
             runs = []
             for name in planners:
@@ -122,27 +212,38 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
                     "motion_step_m": repr(motion_step_m), "clearance_m": repr(checker.clearance_m), "window_rad": repr(WINDOW_RAD),
                     "time_limit_s": repr(time_limit_s), "simplify": "fast",
                     "max_iterations": repr(iteration_budget(name))})
+                arm_at = None  # where the last solved query left the arm, when that was not its first goal
                 for q in query_list:
-                    cpu0 = time.process_time()
-                    r = plan(q.start_q, q.goal_q, checker.is_valid, checker.lower, checker.upper, planner=name,
+                    start_q = q.start_q if arm_at is None else arm_at
+                    cpu0, wall0 = time.process_time(), time.perf_counter()
+                    goals = (query_goal_set(q, checker, closed_form, ready, max_goals) if max_goals > 1
+                             else None)
+                    goal_set_s = time.perf_counter() - wall0
+                    r = plan(start_q, q.goal_q if goals is None else goals.goals_q, checker.is_valid,
+                             checker.lower, checker.upper, planner=name,
                              time_limit_s=time_limit_s, max_iterations=iteration_budget(name), simplify=True,
                              seed=seed * 100003 + q.index, **options)
                     cpu_s = time.process_time() - cpu0
+                    query_s = time.perf_counter() - wall0  # the goal set's IK and checks are part of the query
+                    arm_at = r.goal_q if r.ok and r.goal_index != 0 else None
                     # plan() re-checked the path (5 mm TCP steps, no margin); an independent count here
                     verified, verify_checks = False, 0
                     if r.ok:
                         check = recheck_path_tcp(r.path_q, checker.is_valid_exact, checker.tcp_position_m,
                                                  VERIFY_STEP_M)
                         verified, verify_checks = check.ok, check.checks
-                    per.append((q, r, verified, cpu_s))
+                    per.append(QueryRun(q, r, verified, cpu_s, query_s, goal_set_s,
+                                        0 if goals is None else goals.checks))
                     bench_runs.runs.append({
-                        "time": r.planning_time_s - r.simplify_time_s, "simplification time": r.simplify_time_s,
+                        "time": query_s - r.simplify_time_s, "simplification time": r.simplify_time_s,
                         "solved": r.ok, "status": status_index(r.status),
                         "solution length": r.raw_path_length if r.ok else None,
                         "simplified solution length": r.path_length if r.ok else None,
                         "solution segments": len(r.path_q) - 1 if r.ok else None,
-                        "valid segment fraction": None, "collision checks": r.validity_checks,
+                        "valid segment fraction": None, "collision checks": r.validity_checks + (0 if goals is None else goals.checks),
                         "verified": verified, "verify checks": verify_checks, "query": q.index,
+                        "goals": r.goals if r.ok else (1 if goals is None else len(goals.goals_q)),
+                        "goal set time": goal_set_s,
                     })
                 results[name] = per
                 runs.append(bench_runs)
@@ -154,19 +255,19 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         p.disconnect(physicsClientId=client)
     total = time.perf_counter() - started
 
-    def summary(per):
-        times = np.array([r.planning_time_s for _, r, _, _ in per if r.ok])
-        cpu = np.array([c for _, r, _, c in per if r.ok])
-        lengths = np.array([r.path_length for _, r, _, _ in per if r.ok])
-        solved = sum(1 for _, r, _, _ in per if r.ok)
+    def summary(per: list[QueryRun]):
+        times = np.array([x.time_s for x in per if x.result.ok])
+        cpu = np.array([x.cpu_time_s for x in per if x.result.ok])
+        lengths = np.array([x.result.path_length for x in per if x.result.ok])
+        solved = sum(1 for x in per if x.result.ok)
         failures: dict[str, int] = {}
-        for _, r, _, _ in per:
-            if not r.ok:
-                failures[r.failure.value] = failures.get(r.failure.value, 0) + 1
+        for x in per:
+            if not x.result.ok:
+                failures[x.result.failure.value] = failures.get(x.result.failure.value, 0) + 1
         return {
             "queries": len(per), "solved": solved,
             "solved_fraction": solved / len(per) if per else float("nan"),
-            "verified": sum(1 for _, r, v, _ in per if r.ok and v),
+            "verified": sum(1 for x in per if x.result.ok and x.verified),
             "solved_within_limit": int(np.sum(times <= time_limit_s)),
             "time_s_median": float(np.median(times)) if len(times) else float("nan"),
             "time_s_p90": float(np.percentile(times, 90)) if len(times) else float("nan"),
@@ -176,11 +277,15 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
             "solved_within_limit_cpu": int(np.sum(cpu <= time_limit_s)),
             "path_length_median": float(np.median(lengths)) if len(lengths) else float("nan"),
             "failures": failures,
-            "runs": [{"query": q.index, "fruit_id": q.fruit_id, "ok": r.ok, "verified": v,
-                      "failure": None if r.ok else r.failure.value, "time_s": r.planning_time_s,
-                      "simplify_time_s": r.simplify_time_s, "path_length": r.path_length if r.ok else None,
-                      "cpu_time_s": c, "validity_checks": r.validity_checks, "iterations": r.iterations,
-                      "status": r.status} for q, r, v, c in per],
+            "runs": [{"query": x.query.index, "fruit_id": x.query.fruit_id, "ok": x.result.ok, "verified": x.verified,
+                      "failure": None if x.result.ok else x.result.failure.value, "time_s": x.time_s,
+                      "plan_time_s": x.result.planning_time_s, "goal_set_time_s": x.goal_set_time_s,
+                      "goal_set_checks": x.goal_set_checks, "goals": x.result.goals,
+                      "goal_index": x.result.goal_index if x.result.ok else None,
+                      "simplify_time_s": x.result.simplify_time_s,
+                      "path_length": x.result.path_length if x.result.ok else None,
+                      "cpu_time_s": x.cpu_time_s, "validity_checks": x.result.validity_checks + x.goal_set_checks,
+                      "iterations": x.result.iterations, "status": x.result.status} for x in per],
         }
 
     per_planner = {name: summary(per) for name, per in results.items()}
@@ -191,6 +296,7 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
         "time_s_p90": first["time_s_p90"], "path_length_median": first["path_length_median"],
         "fruit_tried": tried, "planners": per_planner,
         "settings": {"motion_step_m": motion_step_m, "window_rad": WINDOW_RAD, "planning_world": planning_world,
+                     "max_goals": max_goals,
                      "clearance_m": clearance_m if planning_world else 0.0, "verify_step_m": VERIFY_STEP_M,
                      "standoff_m": list(STANDOFF_M)},
         "total_time_s": total,
