@@ -219,6 +219,36 @@ def test_reach_plan_in_the_planning_world_is_valid_and_repeats(apple):
             assert first.validity_checks == again.validity_checks
 
 
+def test_goal_set_of_a_reach_pose_plans_and_repeats(apple):
+    """A real reach pose's goal set: every goal on the pose (FK), valid, at its own lift; the plan ends
+    bit-exact on one of them, passes the 5 mm re-check and repeats bit for bit."""
+    from planning import recheck_path_tcp
+    from workcell.commands.plan_bench import ClosedFormIK, generate_queries, query_goal_set
+
+    client, scene, pairs, obstacles = apple
+    ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
+    with PlanningWorld.from_scene(scene, 0.01) as world:
+        checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
+        queries, _ = generate_queries(scene, checker, 2, np.random.default_rng(5))
+        closed_form = ClosedFormIK(scene.robot, checker, ready)
+        for q in queries:
+            goals = query_goal_set(q, checker, closed_form, ready, 4)
+            assert len(goals.goals_q) >= 2
+            np.testing.assert_array_equal(goals.goals_q[0], q.goal_q)
+            assert len(set(goals.lifts_m)) == len(goals.lifts_m)
+            for g in goals.goals_q:
+                position, _ = checker.tcp_pose(g)
+                assert np.linalg.norm(position - q.pregrasp_position_m) < 1e-3
+                assert checker.is_valid(g)
+            runs = [plan(q.start_q, goals.goals_q, checker.is_valid, checker.lower, checker.upper, seed=q.index,
+                         **checker.plan_options()) for _ in range(2)]
+            assert runs[0].ok, runs[0].reason
+            np.testing.assert_array_equal(runs[0].path_q[-1], goals.goals_q[runs[0].goal_index])
+            assert recheck_path_tcp(runs[0].path_q, checker.is_valid_exact, checker.tcp_position_m, 0.005).ok
+            assert np.array_equal(runs[0].path_q, runs[1].path_q)
+            assert runs[0].validity_checks == runs[1].validity_checks
+
+
 def _reach_digest() -> str:
     """Build the apple scene and its planning world afresh, plan one reach query: the path's digest."""
     import hashlib
