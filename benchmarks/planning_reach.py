@@ -1,7 +1,7 @@
 """Reach-query planning benchmark on every shipped scenario (issue 6's must-show figures).
 
 ``python -m benchmarks.planning_reach [--queries 100] [--planners RRTConnect,RRT*,PRM,KPIECE1,BIT*]
-[--time-limit 1] [--goals K] [--json PATH]`` runs ``workcell plan-bench``'s query set per scenario and prints, per
+[--time-limit 1] [--goals K] [--quiet-load L] [--json PATH]`` runs ``workcell plan-bench``'s query set per scenario and prints, per
 planner: solved fraction, median / p90 query time (building the goal set, planning, simplification and the
 5 mm re-check included),
 median collision checks, and the same times as CPU time of this process (what one quiet core would take;
@@ -16,6 +16,7 @@ import sys
 
 import numpy as np
 
+from benchmarks.bench_quiet import add_quiet_load_option, wait_if_asked
 from workcell.commands.plan_bench import reach_benchmark
 
 
@@ -31,7 +32,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--goals", type=int, default=None,
                         help="goals per query (the query's goal + other lift heights); 1 = the query's goal alone")
     parser.add_argument("--json", default=None)
+    add_quiet_load_option(parser)
     args = parser.parse_args(argv)
+    wait_if_asked(args)
     planners = [name.strip() for name in args.planners.split(",")]
     figures = {}
     for scenario in args.scenarios.split(","):
