@@ -18,6 +18,7 @@ and BLAS; the machine's load average is printed beside them.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 import time
@@ -33,7 +34,7 @@ from perception.camera import CameraModel, look_at  # noqa: E402
 from perception.capture import capture, capture_with_truth, select_renderer, tiny_renderer  # noqa: E402
 from perception.pipeline import perceive_frame  # noqa: E402
 from tests.perception_scenes import add_branch, add_fruit, add_leaf  # noqa: E402
-from workcell.commands.perceive import match_body, true_free_space, truth_views  # noqa: E402
+from workcell.commands.perceive import match_body, true_free_space, truth_views, wood_capsules  # noqa: E402
 from workcell.output import write_json  # noqa: E402
 from workcell.perception_setup import (  # noqa: E402
     merge_views,
@@ -135,7 +136,8 @@ def run_one(scenario, seed, renderer_name, camera):
                 continue
             matched.add(body)
             f, m = by_body[body], q.measurement
-            truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space)
+            truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space,
+                                             half_height_m=0.5 * f.true_dims_m[2])
             records.append(dict(
                 visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
                 pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),
@@ -151,7 +153,7 @@ def run_one(scenario, seed, renderer_name, camera):
         p.disconnect(physicsClientId=client)
 
 
-def run_scene(scenario, seed, renderer_name):
+def run_scene(scenario, seed, renderer_name, hidden_spur=True):
     """The real shipped scene: every platform camera's frame scored on its own, and the merged survey.
 
     Returns per-frame records (fruit 0.4-1.2 m from that camera), truth rows, false positives, and the
@@ -162,8 +164,9 @@ def run_scene(scenario, seed, renderer_name):
         renderer = select_renderer(client, prefer="egl") if renderer_name == "egl" else tiny_renderer(client)
         scene = build(client, scenario, np.random.default_rng(seed), seed=seed)
         camera = platform_camera(scenario)
-        priors, settings = species_priors(scenario), perception_settings(scenario)
+        priors, settings = species_priors(scenario), _with_hidden_spur(perception_settings(scenario), hidden_spur)
         by_body = {f.body_id: f for f in scene.fruits}
+        wood = wood_capsules(scene)
         records, truth, fps, timing = [], [], 0, []
         per_camera = []
         for pose in platform_poses(scenario):
@@ -189,7 +192,8 @@ def run_scene(scenario, seed, renderer_name):
                 f = by_body[body]
                 if not 0.4 <= views[body].distance_m <= 1.2:
                     continue
-                truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space)
+                truth_free = true_free_space(client, f.position_m(), cam_pos, body, settings.measure.free_space,
+                                             half_height_m=0.5 * f.true_dims_m[2], wood=wood)
                 records.append(dict(
                     visible=views[body].visible_fraction, d_err=m.diameter_m - f.true_diameter_m,
                     d_true=f.true_diameter_m, species=f.species, seed=seed,
@@ -205,6 +209,12 @@ def run_scene(scenario, seed, renderer_name):
         return records, truth, fps, timing, survey
     finally:
         p.disconnect(physicsClientId=client)
+
+
+def _with_hidden_spur(settings, hidden_spur: bool):
+    """The scenario's perception settings with the hidden-spur free-space test on or off."""
+    fs = dataclasses.replace(settings.measure.free_space, hidden_spur=hidden_spur)
+    return dataclasses.replace(settings, measure=dataclasses.replace(settings.measure, free_space=fs))
 
 
 def _nearest_fruit(q, fruits):
@@ -251,6 +261,9 @@ def main(argv=None) -> int:
     ap.add_argument("--renderers", default="tiny,egl", help="comma-separated; accuracy is reported per renderer")
     ap.add_argument("--scenarios", default="apple,citrus", help="comma-separated shipped scenario names")
     ap.add_argument("--first-seed", type=int, default=0)
+    ap.add_argument("--hidden-spur", choices=("on", "off"), default="on",
+                    help="free space: assume a fruit's unseen spur may run along any path the camera cannot "
+                         "rule out (on, the default) or trust unseen space as free (off, the old estimate)")
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args(argv)
     if args.source == "synthetic":
@@ -263,7 +276,7 @@ def main(argv=None) -> int:
         for ren in renderers:
             records, truth, fps, timing, surveys = [], [], 0, [], []
             for seed in range(args.first_seed, args.first_seed + args.seeds):
-                r, t, f, tm, sv = run_scene(scenario, seed, ren)
+                r, t, f, tm, sv = run_scene(scenario, seed, ren, hidden_spur=args.hidden_spur == "on")
                 records += r
                 truth += t
                 fps += f
@@ -282,7 +295,7 @@ def main(argv=None) -> int:
                   f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)", file=sys.stderr)
             for k, v in s.items():
                 print(f"  {k}: {v}", file=sys.stderr)
-    write_json(args.json, {"source": "scene", "seeds": args.seeds, "load_average": os.getloadavg()[0],
+    write_json(args.json, {"source": "scene", "seeds": args.seeds, "hidden_spur": args.hidden_spur, "load_average": os.getloadavg()[0],
                            "scenarios": report})
     return 0
 

@@ -42,17 +42,28 @@ class FreeSpaceSettings:
     """The foliage colour the robot knows (used when ``ignore_leaves``)."""
     leaf_tolerance: float = 0.09
     """Chromaticity distance within which a point counts as foliage."""
-    stem_column_radius_m: float = 0.006
-    """The fruit's own stem rises straight up from its top: points this close to the vertical line
-    through the centre, above the fruit, are its stem (1.5 mm radius, plus fit error), not an obstacle."""
+    stem_column_radius_m: float = 0.012
+    """The fruit's own stem rises straight up from its top to where it joins its spur: points this close
+    to the vertical line through the centre, above the fruit, are its stem (1.5 mm radius) and that join
+    (the spur's 6 mm end), plus fit error, not an obstacle: the hand closes below them, and the stem is
+    what it detaches. The geometric truth (``workcell.commands.perceive.true_free_space``) exempts the
+    same column."""
     stem_length_max_m: float = 0.04
     """How far above the fruit's top its own stem can reach (longest stems are ~30 mm)."""
-    hidden_spur: bool = False
+    hidden_spur: bool = True
     """A fruit hangs from a spur: a straight stick from its stem's top to wood at or above it. Foliage
     often hides it, and then the depth image shows no obstacle where there is one. With this, every
     straight path from the stem's top that the camera cannot rule out (hidden all the way from the top,
     never seen through) is where the spur may run, and blocks the hand's cylinders it enters. False
     trusts unseen space as free (the old behaviour)."""
+    spur_toward_camera_max: float = 0.3
+    """Fruit hang at the outside of the canopy from wood inside it, so a spur runs into the tree, away
+    from the aisle the camera looks from: paths whose level heading points toward the camera by more
+    than this cosine are not tried (in the shipped scenes 85 % of spurs point away, cosine < 0.3)."""
+    spur_seen_within_m: float = 0.03
+    """A fruit has one spur: when the camera sees a surface (not foliage) this close to the stem's top,
+    outside the stem's column, that is taken as the spur, its seen points block as any do, and no hidden
+    path is assumed."""
     spur_drop_max_m: float = 0.03
     """How far below the stem's top a spur may end (it grows to wood at or above the fruit)."""
     spur_radius_m: float = 0.006
@@ -171,7 +182,8 @@ class FrameCloud:
         r, t = pose[:3, :3], pose[:3, 3]
         self.points = np.stack([x, y, z], axis=-1) @ r.T + t  # (h, w, 3), world
         self.usable = np.isfinite(depth)
-        self.depth_m = depth  # strided, for the unseen-space test
+        self.depth_m = depth  # strided, for the hidden-spur test
+        self._rays: tuple[np.ndarray, np.ndarray] | None = None
         if self.settings.ignore_leaves:
             chroma, _ = chromaticity(frame.rgb[::s, ::s])
             leaf, _ = chromaticity(np.asarray(self.settings.leaf_colour_rgb, dtype=np.float32))
@@ -192,24 +204,31 @@ class FrameCloud:
         cam_pos = self.frame.world_from_camera[:3, 3]
         names, directions = _approach_array(centre_world, cam_pos, tuple(settings.tilts_deg), settings.azimuth_count)
         clearance = _clearances(points, centre_world, radius_m, directions, settings)
-        if settings.hidden_spur:
-            top = centre_world + (0.0, 0.0, outer_m + 0.005)
-            spur = self._spur_space(top, centre_world, own_ball_m)
+        top = centre_world + (0.0, 0.0, outer_m + 0.005)
+        spur_seen = bool(len(points)) and bool(
+            (((points - top) ** 2).sum(axis=1) <= settings.spur_seen_within_m**2).any())
+        if settings.hidden_spur and not spur_seen:
+            spur = self._spur_space(top, centre_world, own_ball_m, directions[0])
             spur_settings = dataclasses.replace(settings, hand_radius_m=settings.hand_radius_m + settings.spur_radius_m)
             clearance = np.minimum(clearance, _clearances(spur, centre_world, radius_m, directions, spur_settings))
         free = clearance >= settings.approach_length_m - radius_m - 1e-9
         return tuple(ApproachClearance(name, tuple(d), c, f) for name, d, c, f
                      in zip(names, directions.tolist(), clearance.tolist(), free.tolist(), strict=True))
 
-    def _spur_space(self, top_world: np.ndarray, centre_world: np.ndarray, own_ball_m: float) -> np.ndarray:
-        """(P, 3) world points where the fruit's hidden spur may run: along every straight path from the
-        stem's top ``top_world``, the samples before the first one the camera sees through (a seen
-        surface, such as the spur itself, does not stop the path), no lower than the spur may end,
-        outside the fruit's own ball."""
+    def _spur_space(self, top_world: np.ndarray, centre_world: np.ndarray, own_ball_m: float,
+                    front_world: np.ndarray) -> np.ndarray:
+        """(P, 3) world points where the fruit's hidden spur may run, if the camera did not see it.
+
+        Paths are straight lines from the stem's top ``top_world`` (a fixed fan of rays, turned into the
+        camera frame once per frame). A path is possible only if the camera sees through none of its
+        samples outside the fruit's ball and stem column (a straight spur there would have been seen),
+        and if it does not head toward the camera by more than ``spur_toward_camera_max``; its samples no
+        lower than ``spur_drop_max_m`` below the top, outside the ball and column, are returned.
+        """
         settings, frame, s = self.settings, self.frame, self.STRIDE
-        world = top_world + _ray_samples(settings.spur_rays, settings.spur_reach_m, settings.spur_step_m)
+        rays_world, rays_cam = self._ray_template()
         camera_from_world = invert_pose(frame.world_from_camera)
-        cam = world @ camera_from_world[:3, :3].T + camera_from_world[:3, 3]
+        cam = rays_cam + (camera_from_world[:3, :3] @ top_world + camera_from_world[:3, 3])
         k = frame.intrinsic_cv
         z = cam[..., 2]
         z_safe = np.maximum(z, 1e-6)  # samples behind the camera are outside the image anyway
@@ -219,10 +238,21 @@ class FrameCloud:
         inside = (z > 0.0) & (col >= 0) & (col < w) & (row >= 0) & (row < h)
         seen_depth = self.depth_m[np.clip(row, 0, h - 1), np.clip(col, 0, w - 1)]
         seen_through = inside & (seen_depth > z + settings.unseen_margin_m)
-        possible = np.cumprod(~seen_through, axis=1, dtype=bool)
-        possible &= world[..., 2] >= top_world[2] - settings.spur_drop_max_m
-        possible &= ((world - centre_world) ** 2).sum(axis=-1) > own_ball_m**2
-        return world[possible]
+        rel = rays_world + (top_world - centre_world)
+        outside_own = ((rel**2).sum(axis=-1) > own_ball_m**2) & (
+            rel[..., 0] ** 2 + rel[..., 1] ** 2 > settings.stem_column_radius_m**2)  # nor in its stem column
+        hidden_path = ~(seen_through & outside_own).any(axis=1)
+        hidden_path &= rays_world[:, -1] @ front_world <= settings.spur_toward_camera_max * settings.spur_reach_m
+        possible = hidden_path[:, None] & outside_own & (rays_world[..., 2] >= -settings.spur_drop_max_m)
+        return rays_world[possible] + top_world
+
+    def _ray_template(self) -> tuple[np.ndarray, np.ndarray]:
+        """The fan of spur paths from the origin, in world axes and turned into camera axes (once a frame)."""
+        if self._rays is None:
+            st = self.settings
+            rays = _ray_samples(st.spur_rays, st.spur_reach_m, st.spur_step_m)
+            self._rays = (rays, rays @ invert_pose(self.frame.world_from_camera)[:3, :3].T)
+        return self._rays
 
     def _points_near(self, own: Detection, centre_world: np.ndarray) -> np.ndarray:
         """World points that can reach the hand's cylinders, minus the fruit's own pixels."""

@@ -1,5 +1,6 @@
-"""Free space (a5) against known geometry: the fruit's own stem, its spur branch, hidden neighbours,
-the exact geometric truth used for scoring; and flat fruit-coloured things that are not fruit."""
+"""Free space (a5) against known geometry: the fruit's own stem, its spur branch seen and hidden behind a
+leaf, hidden neighbours, the exact geometric truth used for scoring; and flat fruit-coloured things that
+are not fruit."""
 
 from __future__ import annotations
 
@@ -7,12 +8,13 @@ from dataclasses import replace
 
 import numpy as np
 import pybullet as p
-from perception_scenes import add_branch, add_fruit
+from perception_scenes import add_branch, add_fruit, add_leaf
 
 from perception.camera import CameraModel, look_at
 from perception.capture import capture, tiny_renderer
 from perception.free_space import FreeSpaceSettings, approach_directions, block_by_neighbours
-from perception.pipeline import perceive_frame
+from perception.measure import MeasureSettings
+from perception.pipeline import PerceptionSettings, perceive_frame
 from perception.types import ApproachClearance, SpeciesPrior
 from workcell.commands.perceive import true_free_space
 
@@ -89,3 +91,60 @@ def test_the_robots_orange_fingers_are_not_citrus(client):
     assert perceive_frame(frame, priors, settings) == []
     lenient = replace(settings, measure=replace(settings.measure, min_curvature_evidence=0.0))
     assert len(perceive_frame(frame, priors, lenient)) >= 1  # what the flatness test removes
+
+
+def _capsule(client, start_m, end_m, radius_m):
+    """A branch from ``start_m`` to ``end_m`` as a body and as the numbers the analytic truth reads."""
+    from workcell.commands.perceive import WoodCapsules
+
+    start, end = np.asarray(start_m, dtype=float), np.asarray(end_m, dtype=float)
+    d = (end - start) / np.linalg.norm(end - start)
+    axis = np.cross([0.0, 0.0, 1.0], d)
+    quat = p.getQuaternionFromAxisAngle((axis / np.linalg.norm(axis)).tolist(), float(np.arccos(d[2])))
+    body = add_branch(client, 0.5 * (start + end), float(np.linalg.norm(end - start)), radius_m=radius_m,
+                      rgba=WOOD, orientation_xyzw=quat)
+    return WoodCapsules(body, start[None], end[None], np.array([radius_m]))
+
+
+def test_the_truth_exempts_the_stems_join_to_its_spur_but_not_the_spur_beyond(client):
+    """The spur's end at the stem's top lies inside every level cylinder; the hand closes below it, so
+    only the spur beyond the stem's column may block (as in the estimate)."""
+    settings = FreeSpaceSettings()
+    centre = np.array([0.8, 0.0, 0.0])
+    own = add_fruit(client, centre, 0.07, RED).body_id
+    top = centre + [0.0, 0.0, 0.045]
+    back = (_capsule(client, top, top + [0.25, 0.0, 0.05], 0.006),)  # into the tree, away from the camera
+    exempt = true_free_space(client, centre, CAMERA_AT, own, settings, half_height_m=0.035, wood=back)
+    assert exempt["front"] and exempt["t25_left"] and exempt["t45_down"], exempt
+    assert not true_free_space(client, centre, CAMERA_AT, own, settings)["front"]  # Bullet, nothing exempt
+    p.removeBody(back[0].body_id, physicsClientId=client)
+    toward = (_capsule(client, top, top + [-0.25, 0.0, 0.05], 0.006),)  # out toward the camera, over the fruit
+    truth = true_free_space(client, centre, CAMERA_AT, own, settings, half_height_m=0.035, wood=toward)
+    assert not truth["front"] and not truth["t25_up"] and truth["t65_down"], truth
+
+
+def test_a_spur_hidden_by_a_leaf_blocks_the_directions_it_may_run_through(client):
+    """A spur leaves the stem's top to the left behind a leaf: the depth image shows no obstacle there.
+    Every straight path from the stem's top that the camera cannot rule out may hold it, so the left and
+    rising directions are blocked, and the falling ones, on the side the camera sees through, stay free."""
+    leaf_rgb = (0.16, 0.42, 0.12)
+    settings = FreeSpaceSettings(ignore_leaves=True, leaf_colour_rgb=leaf_rgb)
+    centre = np.array([0.8, 0.0, 0.0])
+    own = add_fruit(client, centre, 0.07, RED).body_id
+    top = centre + [0.0, 0.0, 0.045]
+    spur = _capsule(client, top, top + 0.25 * np.array([0.3, -1.0, 0.2]) / np.linalg.norm([0.3, -1.0, 0.2]), 0.006)
+    add_leaf(client, [0.72, -0.14, 0.09], size_m=(0.002, 0.32, 0.12), rgba=(*leaf_rgb, 1.0))  # hides it
+    frame = capture(client, CAMERA, LOOK_X, tiny_renderer(client))
+    truth = true_free_space(client, centre, CAMERA_AT, own, settings, half_height_m=0.035, wood=(spur,))
+    assert not truth["t45_left"] and truth["t45_down_right"], truth
+
+    def verdicts(hidden_spur):
+        measure = MeasureSettings(free_space=replace(settings, hidden_spur=hidden_spur))
+        (q,) = perceive_frame(frame, (APPLE,), PerceptionSettings(measure=measure))
+        return {c.name: c.free for c in q.measurement.free_directions}
+
+    trusting, wary = verdicts(False), verdicts(True)
+    false_free = [k for k in truth if trusting[k] and not truth[k]]
+    assert "t45_left" in false_free  # unseen space trusted as free: the hidden spur is missed
+    assert not any(wary[k] and not truth[k] for k in truth), wary
+    assert wary["t45_down_right"] and wary["t25_down"]

@@ -87,8 +87,33 @@ def match_body(percept: Percept, seg: np.ndarray, fruit_body_ids: set[int]) -> i
     return int(values[np.argmax(counts)])
 
 
+@dataclass(frozen=True)
+class WoodCapsules:
+    """One wood body's collision capsules as numbers (scoring only): segment ends and radii, world frame."""
+
+    body_id: int
+    a_m: np.ndarray
+    b_m: np.ndarray
+    radius_m: np.ndarray
+
+
+def wood_capsules(scene) -> tuple[WoodCapsules, ...]:
+    """Every tree's wood as the capsules its body collides with (the same numbers built it)."""
+    out = []
+    for tree in scene.trees:
+        if tree.geometry is not None:
+            a, b, r = tree.geometry.arrays()
+            out.append(WoodCapsules(tree.wood_body_id, a, b, r))
+    return tuple(out)
+
+
+CAPSULE_STEP_M = 0.001
+"""Spacing of the spheres along a capsule's axis in the analytic test (a capsule is their union)."""
+
+
 def true_free_space(client: int, centre_m: np.ndarray, camera_position_m: np.ndarray, own_body: int,
-                    settings: FreeSpaceSettings) -> dict[str, bool]:
+                    settings: FreeSpaceSettings, half_height_m: float | None = None,
+                    wood: tuple[WoodCapsules, ...] = ()) -> dict[str, bool]:
     """Geometric truth for each approach direction: the hand's solid cylinder against the scene's shapes.
 
     The cylinder is the one :mod:`perception.free_space` tests (radius ``hand_radius_m`` about the
@@ -97,13 +122,29 @@ def true_free_space(client: int, centre_m: np.ndarray, camera_position_m: np.nda
     exact, so a thin branch cannot slip between sample rays). Non-colliding foliage has no collision
     shape and never blocks (it is pushable). The cylinder's collision shape stays on the client (pybullet's
     ``removeCollisionShape`` prints a native warning on stdout); scoring makes one per fruit scored.
+
+    The fruit's own attachment is exempt, as in the estimate: the hand closes below where the stem meets
+    its spur. Without that, the spur's end at the stem's top, 45-60 mm above the centre, lies inside every
+    level or rising cylinder, and only falling directions could ever be free. Bullet reports only the
+    deepest point of a penetration, which cannot tell a spur that just touches the cylinder at its join
+    from one that runs on through it; so the ``wood`` bodies given as capsules are tested analytically
+    instead (each capsule as spheres every :data:`CAPSULE_STEP_M` along its axis; spheres whose centre
+    lies in the column the estimate leaves out, radius ``stem_column_radius_m`` about the vertical
+    through the centre from the centre up to ``half_height_m`` plus ``stem_length_max_m``, are skipped).
+    ``half_height_m`` None exempts nothing.
     """
     length_m, hand_radius_m = settings.approach_length_m, settings.hand_radius_m
     cylinder = p.createCollisionShape(p.GEOM_CYLINDER, radius=hand_radius_m, height=length_m,
                                       physicsClientId=client)
+    centre_m = np.asarray(centre_m, dtype=float)
+    spheres = _wood_spheres(wood, centre_m, half_height_m, settings)
+    analytic = {w.body_id for w in wood}
     out = {}
     for name, d in approach_directions(centre_m, camera_position_m, settings.tilts_deg, settings.azimuth_count):
-        mid = np.asarray(centre_m, dtype=float) + 0.5 * length_m * d
+        if _spheres_enter_cylinder(spheres, centre_m, d, settings):
+            out[name] = False
+            continue
+        mid = centre_m + 0.5 * length_m * d
         axis = np.cross([0.0, 0.0, 1.0], d)  # turn the cylinder's z onto d
         angle = float(np.arccos(np.clip(d[2], -1.0, 1.0)))
         n = np.linalg.norm(axis)
@@ -113,7 +154,7 @@ def true_free_space(client: int, centre_m: np.ndarray, camera_position_m: np.nda
         nearby = p.getOverlappingObjects((mid - reach).tolist(), (mid + reach).tolist(),
                                          physicsClientId=client) or []
         blocked = False
-        for body in sorted({b for b, _ in nearby} - {own_body}):
+        for body in sorted({b for b, _ in nearby} - {own_body} - analytic):
             points = p.getClosestPoints(bodyA=-1, bodyB=body, distance=0.0, collisionShapeA=cylinder,
                                         collisionShapePositionA=mid.tolist(),
                                         collisionShapeOrientationA=list(quat), physicsClientId=client)
@@ -122,6 +163,44 @@ def true_free_space(client: int, centre_m: np.ndarray, camera_position_m: np.nda
                 break
         out[name] = not blocked
     return out
+
+
+def _wood_spheres(wood: tuple[WoodCapsules, ...], centre_m: np.ndarray, half_height_m: float | None,
+                  settings: FreeSpaceSettings) -> tuple[np.ndarray, np.ndarray]:
+    """Centres (N, 3) and radii (N,) of the spheres that make up the capsules near the fruit, minus the
+    fruit's own attachment column."""
+    reach_m = settings.approach_length_m + settings.hand_radius_m
+    centres, radii = [np.zeros((0, 3))], [np.zeros(0)]
+    for w in wood:
+        ab = w.b_m - w.a_m
+        length = np.linalg.norm(ab, axis=1)
+        s = np.clip(((centre_m - w.a_m) * ab).sum(axis=1) / np.maximum(length**2, 1e-12), 0.0, 1.0)
+        gap = np.linalg.norm(w.a_m + s[:, None] * ab - centre_m, axis=1) - w.radius_m
+        for i in np.nonzero(gap <= reach_m)[0]:
+            f = np.linspace(0.0, 1.0, max(2, int(np.ceil(length[i] / CAPSULE_STEP_M)) + 1))
+            centres.append(w.a_m[i] + f[:, None] * ab[i])
+            radii.append(np.full(len(f), w.radius_m[i]))
+    c, r = np.concatenate(centres), np.concatenate(radii)
+    if half_height_m is not None and len(c):
+        rel = c - centre_m
+        join = ((rel[:, 0] ** 2 + rel[:, 1] ** 2 <= settings.stem_column_radius_m**2)
+                & (rel[:, 2] > 0.0) & (rel[:, 2] <= half_height_m + settings.stem_length_max_m))
+        c, r = c[~join], r[~join]
+    return c, r
+
+
+def _spheres_enter_cylinder(spheres: tuple[np.ndarray, np.ndarray], centre_m: np.ndarray, d: np.ndarray,
+                            settings: FreeSpaceSettings) -> bool:
+    """Does any sphere come closer to the hand's solid cylinder than its radius (exact for each sphere)?"""
+    c, r = spheres
+    if not len(c):
+        return False
+    rel = c - centre_m
+    t = rel @ d
+    radial = np.sqrt(np.maximum((rel * rel).sum(axis=1) - t * t, 0.0))
+    along = np.maximum(np.maximum(-t, t - settings.approach_length_m), 0.0)
+    across = np.maximum(radial - settings.hand_radius_m, 0.0)
+    return bool(np.any(along**2 + across**2 < r**2))
 
 
 # --- the annotated picture -------------------------------------------------------------------------
@@ -200,6 +279,7 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
         log.info("no grasp chooser for discrete classes: %s", exc)
 
     fruits = {f.body_id: f for f in scene.fruits}
+    wood = wood_capsules(scene)
     views = [truth_views(frame, seg, scene.fruits) for frame, seg in zip(survey.frames, segs, strict=True)]
     cameras = []
     for index, (pose, percepts) in enumerate(zip(poses, survey.per_camera, strict=True)):
@@ -242,7 +322,8 @@ def perceive_scene(client: int, scene, scenario, renderer: Renderer) -> tuple[di
         if fruit is not None:
             matched.add(body)
             truth = true_free_space(client, np.asarray(fruit.position_m()), poses[index][:3, 3], body,
-                                    settings.measure.free_space)
+                                    settings.measure.free_space, half_height_m=0.5 * fruit.true_dims_m[2],
+                                    wood=wood)
             entry["true_free_space"] = any(truth.values())
             labels[index].append((q, f"{fruit.id} {1000 * m.diameter_m:.1f}/{1000 * fruit.true_diameter_m:.1f}"))
         else:
