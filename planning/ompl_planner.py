@@ -194,7 +194,9 @@ def plan(
     in collision are dropped (all of them: ``GOAL_OUT_OF_BOUNDS`` / ``GOAL_IN_COLLISION``); OMPL gets the
     rest as one ``GoalStates`` goal, which RRTConnect grows its goal tree from in the given order (so put
     the preferred goal first); with ``try_direct`` the direct motion to each goal is tried in that order.
-    The path ends exactly on the goal it reached: ``result.goal_index`` is its row in ``goal_q``.
+    The path ends exactly on the goal it reached: ``result.goal_index`` is its row in ``goal_q``. PRM (a
+    threaded planner) plans to the first valid goal only: its second thread would add the others to the
+    roadmap by calling the Python validity function while ``solve()`` holds the GIL (a deadlock).
 
     Motion checking, two ways:
 
@@ -313,6 +315,11 @@ def plan(
     if not goal_rows:
         what = "the goal configuration is" if len(goals_v) == 1 else f"all {len(in_bounds)} goals in bounds are"
         return checker_error() or failed(PlanFailure.GOAL_IN_COLLISION, f"{what} in collision")
+    if len(goal_rows) > 1 and PLANNERS[name].threaded:
+        # PRM's second thread adds the further goals of a GoalStates goal to its roadmap, which runs the
+        # Python validity function there while solve() holds the GIL: a deadlock. PRM gets the first goal.
+        log.debug("%s plans to the first of %d goals (threaded planner)", label, len(goal_rows))
+        goal_rows = goal_rows[:1]
     goal_set = goals_v[goal_rows]
 
     plan_lower, plan_upper = _planning_bounds(start_v, goal_set, lower_v, upper_v, window_rad)

@@ -33,6 +33,28 @@ def test_an_unreachable_first_goal_is_skipped_for_a_reachable_one(name):
     assert recheck_path(result.path_q, world.is_valid, [1.0, 1.0], tcp_step_m=0.001).ok
 
 
+def test_prm_plans_to_the_first_valid_goal_without_deadlock():
+    """PRM's second thread would run the Python checker for further goals while solve() holds the GIL."""
+    world = wall_with_gap()
+    goals = np.array([[0.5, 0.5], [0.9, 0.1], [0.2, 0.8]])  # in the wall (dropped), then two free goals
+    result = plan([0.1, 0.1], goals, world.padded(0.005).is_valid, world.lower, world.upper, planner="PRM",
+                  resolution=0.005, seed=0, try_direct=False, time_limit_s=2.0)
+    assert result.ok, result.reason
+    assert result.goals == 1 and result.goal_index == 1
+    np.testing.assert_array_equal(result.path_q[-1], goals[1])
+
+
+@pytest.mark.parametrize("name", ["RRT*", "BIT*"])
+def test_anytime_planners_take_a_goal_set(name):
+    world = pocket_world()
+    goals = np.array([[0.8, 0.8], [0.8, 0.2], [0.2, 0.8]])
+    result = plan([0.1, 0.1], goals, world.is_valid, world.lower, world.upper, planner=name, resolution=0.005,
+                  seed=3, try_direct=False, time_limit_s=5.0, max_iterations={"RRT*": 300, "BIT*": 3000}[name])
+    assert result.ok, (result.failure, result.reason)
+    assert result.goal_index in (1, 2)
+    np.testing.assert_array_equal(result.path_q[-1], goals[result.goal_index])
+
+
 def test_the_same_pocket_as_a_single_goal_times_out():
     world = pocket_world()
     result = plan([0.1, 0.1], [0.8, 0.8], world.is_valid, world.lower, world.upper, resolution=0.005, seed=3,
