@@ -25,10 +25,14 @@ import logging
 import math
 import time
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from workcell.errors import InputError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from planning.results import PlanResult
 
 log = logging.getLogger(__name__)
 
@@ -103,8 +107,7 @@ class QueryRun:
     """One planner's run on one query: the plan, the re-check verdict and what the whole query cost."""
 
     query: ReachQuery
-    result: object
-    """The :class:`planning.PlanResult`."""
+    result: PlanResult
     verified: bool
     cpu_time_s: float
     time_s: float
