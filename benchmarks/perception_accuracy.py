@@ -200,7 +200,9 @@ def run_scene(scenario, seed, renderer_name, hidden_spur=True):
                     pos_err=float(np.linalg.norm(np.asarray(m.centre_world_m) - f.position_m())),
                     grade_true=scenario.grade_of(f.true_diameter_m), grade_est=scenario.grade_of(m.diameter_m),
                     free_est=m.free_space, free_true=any(truth_free.values()), species_ok=m.species == f.species,
-                    free_directions_agree=[c.free == truth_free[c.name] for c in m.free_directions]))
+                    free_directions_agree=[c.free == truth_free[c.name] for c in m.free_directions],
+                    free_directions_false_free=[c.free and not truth_free[c.name] for c in m.free_directions],
+                    free_directions_false_blocked=[truth_free[c.name] and not c.free for c in m.free_directions]))
             truth += [dict(visible=v.visible_fraction, found=b in matched) for b, v in views.items()
                       if 0.4 <= v.distance_m <= 1.2]
         merged = merge_views(per_camera)
@@ -246,6 +248,16 @@ def summarise(records, truth, fps, times):
         "free_space_true_share": sum(r["free_true"] for r in records) / max(len(records), 1),
         "free_direction_agreement": (float(np.mean([a for r in records for a in r["free_directions_agree"]]))
                                      if records and "free_directions_agree" in records[0] else None),
+        # Which way the verdicts are wrong matters to the robot: a false-free direction costs a planning
+        # attempt (and perhaps a collision), a false-blocked one can cost a reachable fruit.
+        "free_space_false_free_share": sum(r["free_est"] and not r["free_true"] for r in records) / max(len(records), 1),
+        "free_space_false_blocked_share": (sum(r["free_true"] and not r["free_est"] for r in records)
+                                           / max(len(records), 1)),
+        "free_direction_false_free_share": (float(np.mean([a for r in records for a in r["free_directions_false_free"]]))
+                                            if records and "free_directions_false_free" in records[0] else None),
+        "free_direction_false_blocked_share": (
+            float(np.mean([a for r in records for a in r["free_directions_false_blocked"]]))
+            if records and "free_directions_false_blocked" in records[0] else None),
         "species_agreement": sum(r["species_ok"] for r in records) / max(len(records), 1),
         "false_positives": fps,
         "frame_time_s_median": {k: float(np.median(v)) for k, v in times.items()},

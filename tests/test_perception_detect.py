@@ -9,7 +9,9 @@ from perception_scenes import add_branch, add_fruit, add_leaf
 
 from perception.camera import CameraModel, look_at
 from perception.capture import capture, tiny_renderer
-from perception.pipeline import perceive_frame
+from perception.free_space import FreeSpaceSettings
+from perception.measure import MeasureSettings
+from perception.pipeline import PerceptionSettings, perceive_frame
 from perception.types import SpeciesPrior
 
 CAMERA = CameraModel(640, 480, 60.0, 0.05, 4.0)
@@ -75,12 +77,20 @@ def test_free_space_sees_a_clear_and_a_crowded_fruit(client):
     add_leaf(client, [0.83, 0.25, -0.07], size_m=(0.002, 0.12, 0.03))
     add_leaf(client, [0.83, 0.20, 0.0], size_m=(0.12, 0.002, 0.2))
     add_leaf(client, [0.83, 0.31, 0.0], size_m=(0.12, 0.002, 0.2))
-    percepts = perceive_frame(_frame(client), PRIORS)
+    frame = _frame(client)
+    percepts = perceive_frame(frame, PRIORS)
     m_clear = _nearest(percepts, clear.centre_m).measurement
     m_crowded = _nearest(percepts, crowded.centre_m).measurement
-    assert m_clear.free_space and all(c.free for c in m_clear.free_directions)
+    # The fruit itself hides the space just behind its top, where a spur running back into the tree
+    # would cross the steeply rising cylinders: those stay blocked; every other direction is free.
+    behind_top = {"t45_up", "t45_up_left", "t45_up_right", "t65_up", "t65_up_left", "t65_up_right"}
+    assert m_clear.free_space
+    assert {c.name for c in m_clear.free_directions if not c.free} <= behind_top, m_clear.free_directions
     assert not m_crowded.free_space
     assert all(c.clearance_m < 0.1 for c in m_crowded.free_directions)
+    trusting = PerceptionSettings(measure=MeasureSettings(free_space=FreeSpaceSettings(hidden_spur=False)))
+    m_clear = _nearest(perceive_frame(frame, PRIORS, trusting), clear.centre_m).measurement
+    assert all(c.free for c in m_clear.free_directions)  # with unseen space trusted, all of them
 
 
 def test_a_brown_branch_and_green_leaves_are_not_fruit(client):
