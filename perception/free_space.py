@@ -3,10 +3,12 @@
 The open hand comes toward the fruit along one approach direction and needs a clear cylinder: radius
 ``hand_radius_m`` about the line through the fruit centre, from the fruit's equatorial plane (where the
 fingers close) out to ``approach_length_m`` (fingers plus palm). Any seen surface point inside that
-cylinder that is not the fruit itself blocks the direction. Approach directions all face the camera's
-side of the canopy (straight in, and rings of eight directions tilted 25, 45 and 65 degrees from it):
-the robot works from the aisle, and that is also the side the camera sees, so no verdict rests on
-unseen space. In a dense canopy the gap a hand can pass through is often off the five textbook
+cylinder that is not the fruit itself (nor its own stem) blocks the direction, and so does the fruit's
+spur where the camera cannot have seen it: foliage is pushable and never blocks, but it hides the stick
+the fruit hangs from, so every straight path from the stem's top that the depth image cannot rule out is
+taken as the spur (``hidden_spur``; see :meth:`FrameCloud._spur_space`). Approach directions all face
+the camera's side of the canopy (straight in, and rings of eight directions tilted 25, 45 and 65 degrees
+from it): the robot works from the aisle, which is also the side the camera sees. In a dense canopy the gap a hand can pass through is often off the five textbook
 directions (in, up, down, left, right): 25 directions leave a third as many fruit without one.
 """
 
