@@ -12,7 +12,8 @@ drawn pull threshold or the torque about the stem axis exceeds its twist thresho
 scripted from the hand: whatever loads the fruit (gravity, fingers, branches) shows in the reaction.
 
 Hanging fruit may go to sleep (Bullet deactivation) once still; any contact or force wakes them. That
-keeps a step with 60 idle fruit cheap (see ``benchmarks/scene_step.py``).
+keeps a step with 60 idle fruit cheap (see ``benchmarks/scene_perf.py``), provided the static bodies
+they hang against sleep too (:func:`workcell.scene.quiet_static_bodies`).
 """
 
 from __future__ import annotations

@@ -206,9 +206,26 @@ MAX_COMPOUND_CHILDREN = 16
 collide), so a tree's capsules are split into compounds of at most 16, one per link of its body."""
 
 
+def spatial_groups(points: np.ndarray, index: np.ndarray, size: int) -> list[np.ndarray]:
+    """Split ``index`` into groups of at most ``size`` nearby ``points`` (median cuts along the widest axis)."""
+    if len(index) <= size:
+        return [index]
+    pts = points[index]
+    axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
+    order = index[np.argsort(pts[:, axis], kind="stable")]
+    half = len(order) // 2
+    return spatial_groups(points, order[:half], size) + spatial_groups(points, order[half:], size)
+
+
 def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, float, float]) -> int:
     """One static body per tree: every trunk, branch and spur segment is a capsule, in compounds of at
     most 16 (the base and fixed links of one multibody), so that every segment collides.
+
+    The capsules are grouped by place (:func:`spatial_groups`), not in the order they were drawn: drawn
+    order put every fruit's spur, all round the crown, into the last compounds, whose boxes then covered
+    the whole tree, so every fruit and every robot link in the crown paired with them and Bullet tested
+    each of their capsules. Grouped by place, the boxes are tight (about 20 % off the citrus step, at
+    rest and with the hand in the crown). The capsules themselves are the same either way.
 
     The wood is drawn as visual meshes, one per compound (:func:`wood_mesh`: the same capsules, cut into
     short rings), not as pybullet capsules: TinyRenderer scans every triangle's bounding box, and a
@@ -220,7 +237,8 @@ def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, f
     mids = (0.5 * (a + b) - origin).tolist()
     lengths = np.linalg.norm(b - a, axis=1)
     quats = [_quat_z_to(bb - aa) for aa, bb in zip(a, b, strict=True)]
-    chunks = [range(k, min(k + MAX_COMPOUND_CHILDREN, len(r))) for k in range(0, len(r), MAX_COMPOUND_CHILDREN)]
+    chunks = [sorted(group.tolist()) for group in
+              spatial_groups(0.5 * (a + b), np.arange(len(r)), MAX_COMPOUND_CHILDREN)]
     collisions = [
         p.createCollisionShapeArray(
             shapeTypes=[p.GEOM_CAPSULE] * len(idx), radii=[float(r[i]) for i in idx],

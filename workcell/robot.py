@@ -165,6 +165,19 @@ class Robot:
     def joint_index_by_name(self) -> Mapping[str, int]:
         return MappingProxyType(self._joint_index)
 
+    def links_fixed_to_base(self) -> tuple[int, ...]:
+        """Link indices rigidly attached to the fixed base (the base, -1, first): they never move."""
+        parent = {i.jointIndex: (i.parentIndex, i.jointType) for i in self.joint_infos}
+
+        def fixed(link: int) -> bool:
+            while link != -1:
+                link, joint_type = parent[link]
+                if joint_type != p.JOINT_FIXED:
+                    return False
+            return True
+
+        return (-1, *(i.jointIndex for i in self.joint_infos if fixed(i.jointIndex)))
+
     # --- the arm ----------------------------------------------------------------------------------------
 
     def _check_q(self, q: Sequence[float]) -> np.ndarray:

@@ -210,10 +210,59 @@ def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simula
                     bin_objs.append(RackBin(g, robot, fruits))
             else:
                 bin_objs.append(Bin(g, create_bin_body(client, g, scenario.grading.bin_colour_rgb), fruits))
+    static = [ground, *(b for t in trees for b in t.collision_body_ids()),
+              *(b.body_id for b in bin_objs if isinstance(b, Bin))]
+    quiet_static_bodies(client, static)
+    if robot is not None:
+        quiet_robot_self_pairs(client, robot)
     monitor = StemMonitor(client, fruits, sim.time_step_s)
     sim.add_hook(monitor)
     log.debug("built %s: %d fruit, %d trees", scenario.name, len(fruits), len(trees))
     return Scene(client, sim, scenario, robot, ground, fruits, trees, bin_objs, monitor, seed)
+
+
+STATIC_GROUP = 1 << 1
+"""Collision filter group of the bodies that never move (Bullet's own ``StaticFilter`` bit)."""
+STATIC_MASK = ~STATIC_GROUP
+"""They meet everything (the default group 1 included: fruit, robot, rays, query shapes) but each other."""
+ROBOT_GROUP = 1 << 2
+"""Collision filter group of the simulated robot's links."""
+
+
+def quiet_static_bodies(client: int, body_ids: list[int]) -> None:
+    """Let Bullet skip the work on bodies that never move (zero mass, fixed base: ground, wood, static bins).
+
+    Two things, both exact because these bodies cannot move whatever touches them:
+
+    * their colliders meet each other no more (group/mask): pybullet gives a zero-mass multibody the
+      default filter, so ground-wood, wood-wood (neighbouring trees' compounds) and wood-bin pairs sat in
+      the pair cache, were sorted every step and went through the compound narrowphase;
+    * they are put to sleep for good: Bullet skips a pair's narrowphase only when neither collider is
+      active, and a fixed-base multibody stays awake unless allowed to sleep, so every hanging fruit
+      asleep against the tree was still tested against the wood's capsules and the ground plane every
+      step. A pair with anything awake (a woken or falling fruit, the robot) is tested as before.
+
+    Call before the first physics step (filtering takes effect for pairs not yet found). Together about
+    12 % of a step at rest on the apple scene (``python -m benchmarks.physics_step``).
+    """
+    for body in body_ids:
+        for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+            p.setCollisionFilterGroupMask(body, link, STATIC_GROUP, STATIC_MASK, physicsClientId=client)
+            p.changeDynamics(body, link, activationState=p.ACTIVATION_STATE_ENABLE_SLEEPING | p.ACTIVATION_STATE_SLEEP,
+                             physicsClientId=client)
+
+
+def quiet_robot_self_pairs(client: int, robot: Any) -> None:
+    """Keep the robot's links out of each other's broadphase pairs, and its base-fixed links (base, mast)
+    out of pairs with the static bodies: exact, as the robot is loaded without self-collision (those pairs
+    were found, sorted every step and then dropped) and neither side of a base-static pair can move.
+    Everything else (fruit, rays, query shapes: the default group) still meets every link.
+    About 5 % of a step at rest. Group masks, not ``setCollisionFilterPair``: with per-pair filters set,
+    pybullet looks every pair of the world up in its filter table, and the step measured slower, not faster."""
+    fixed = set(robot.links_fixed_to_base())
+    for link in range(-1, p.getNumJoints(robot.body_id, physicsClientId=client)):
+        mask = ~ROBOT_GROUP & (STATIC_MASK if link in fixed else -1)
+        p.setCollisionFilterGroupMask(robot.body_id, link, ROBOT_GROUP, mask, physicsClientId=client)
 
 
 class _RenderingPaused:
