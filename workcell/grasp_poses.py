@@ -72,17 +72,19 @@ class ApproachPoses:
 
 
 def approach_poses(name: str, centre_world_m: np.ndarray, from_direction_world: np.ndarray,
-                   standoff_m: float, grasp_depth_m: float = 0.0) -> ApproachPoses:
+                   standoff_m: float, grasp_depth_m: float = 0.0, roll_rad: float = 0.0) -> ApproachPoses:
     """Poses for coming at a fruit centred at ``centre_world_m`` from ``from_direction_world``.
 
     ``from_direction_world`` points from the fruit toward where the hand comes from (perception's
     convention); the pre-grasp TCP stands ``standoff_m`` out along it; at the grasp the TCP is at the
-    fruit centre pushed ``grasp_depth_m`` further in (so the palm meets the fruit).
+    fruit centre pushed ``grasp_depth_m`` further in (so the palm meets the fruit). ``roll_rad`` turns
+    the hand about the approach axis from its thumb-down default.
     """
     d = np.asarray(from_direction_world, dtype=float)
     d = d / np.linalg.norm(d)
     approach = -d
-    rotation = world_from_tcp_rotation(approach)
+    c, s = np.cos(roll_rad), np.sin(roll_rad)
+    rotation = world_from_tcp_rotation(approach) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
     quat = quaternion_from_rotation(rotation)
     centre = np.asarray(centre_world_m, dtype=float)
     pre = TcpPose(centre + d * standoff_m, quat)

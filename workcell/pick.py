@@ -9,6 +9,7 @@ cameras. Simulator truth is only read by the caller, to score the outcome.
 from __future__ import annotations
 
 import logging
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -16,6 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pybullet as p
 
+from planning.goal_set import build_goal_set
 from planning.ik import solve_ik
 from planning.ompl_planner import plan
 from planning.pybullet_checker import CollisionChecker, TargetAllowance
@@ -47,6 +49,13 @@ Cartesian approach and pull-and-twist paths bend a little at every waypoint, and
 one-step bound they crawled (a 10 cm pull with a quarter turn took 1.2 s)."""
 LIMIT_TOLERANCE = 0.005
 """Joint positions this close past a limit (rad, or m for the lift) count as at the limit."""
+APPROACH_ROLLS_RAD = (0.0, math.radians(60.0), math.radians(-60.0))
+"""Hand rolls about the approach axis to try: thumb down first (it carries the fruit's weight), then
++-60 deg, which put a track finger where the thumb was. For the centripetal configurations 3 and 4
+(fingers 120 deg apart) these are the only other finger layouts; on 20 apple seeds, most approach lines
+the default layout could not take were blocked by wood at the thumb's tip."""
+LINE_LIFT_RAMPS_M = (0.0, 0.06, -0.06, 0.12, -0.12)
+"""Lift travel along a straight TCP line, tried in turn (see :meth:`Mover.straight`)."""
 WEIGH_SETTLE_S = 0.15
 """Hold still this long before reading the wrist force-torque sensor."""
 
@@ -120,6 +129,20 @@ class Mover:
                 if checker.is_valid(q):
                     return q
         return None
+
+    def goal_set(self, checker: CollisionChecker, pose: TcpPose, goal_q: np.ndarray,
+                 accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
+        """``goal_q`` and up to three more verified solutions of ``pose`` at other lift heights (the lift
+        makes the arm redundant), on the working branch and accepted by ``accept``; (K, dof). A planner
+        that cannot connect to one solution often reaches a neighbour a few centimetres of lift away."""
+        reference = self.working_reference()
+
+        def on_branch(q: np.ndarray) -> bool:
+            return float(np.max(np.abs(q - reference)[1:])) <= np.pi and (accept is None or accept(q))
+
+        with self.clock.timed("planning"), checker.session():
+            return build_goal_set(goal_q, lambda lift: self.analytic_seeds(pose, reference, lift_m=lift),
+                                  checker.is_valid, checker.lower, checker.upper, accept=on_branch).goals_q
 
     def working_reference(self) -> np.ndarray:
         """The arm posture family every working pose should stay near: the "ready" keyframe's elbow and
@@ -228,30 +251,50 @@ class Mover:
 
     def straight(self, checker: CollisionChecker, start_q: np.ndarray, pose: TcpPose, *,
                  steps: int = 6, velocity_scale: float = 0.5, check: bool = True) -> tuple[np.ndarray | None, str]:
-        """Joint waypoints for a short straight TCP move from ``start_q`` to ``pose`` (IK seeded along it)."""
+        """Joint waypoints for a short straight TCP move from ``start_q`` to ``pose`` (IK seeded along it).
+
+        The lift makes the arm redundant: where the IK nearest the previous waypoint is in collision (on
+        20 apple seeds, often the upper arm against the lift carriage on a line into the canopy), the
+        line is solved again with the lift ramping up or down along it (``LINE_LIFT_RAMPS_M``)."""
+        first_reason = ""
         with self.clock.timed("planning"), checker.session():
             p0, q0 = checker.tcp_pose(start_q)
-            waypoints = [np.asarray(start_q, dtype=float)]
-            for k in range(1, steps + 1):
-                s = k / steps
-                position = (1 - s) * p0 + s * pose.position_m
-                quat = np.asarray(p.getQuaternionSlerp(q0.tolist(), pose.quaternion_xyzw.tolist(), s))
-                res = solve_ik(checker, position, quat, [waypoints[-1]], self.rng,
-                               checker.is_valid if check else (lambda q: True), random_seeds=0, stop_after=1)
-                if not res.ok:
-                    return None, f"cartesian: {res.reason}"
-                if np.max(np.abs(res.q - waypoints[-1])[1:]) > 0.5:
-                    return None, "cartesian: the arm would flip between waypoints"
-                waypoints.append(res.q)
+            for ramp_m in LINE_LIFT_RAMPS_M:
+                path, reason = self._line(checker, start_q, p0, q0, pose, steps, ramp_m, check)
+                if path is not None:
+                    return path, ""
+                first_reason = first_reason or reason
+        return None, first_reason
+
+    def _line(self, checker: CollisionChecker, start_q: np.ndarray, p0: np.ndarray, q0: np.ndarray, pose: TcpPose,
+              steps: int, ramp_m: float, check: bool) -> tuple[np.ndarray | None, str]:
+        waypoints = [np.asarray(start_q, dtype=float)]
+        for k in range(1, steps + 1):
+            s = k / steps
+            position = (1 - s) * p0 + s * pose.position_m
+            quat = np.asarray(p.getQuaternionSlerp(q0.tolist(), pose.quaternion_xyzw.tolist(), s))
+            seed = waypoints[-1].copy()
+            seed[0] += ramp_m / steps
+            res = solve_ik(checker, position, quat, [seed], self.rng,
+                           checker.is_valid if check else (lambda q: True), random_seeds=0, stop_after=1)
+            if not res.ok:
+                return None, f"cartesian: {res.reason}"
+            if np.max(np.abs(res.q - waypoints[-1])[1:]) > 0.5:
+                return None, "cartesian: the arm would flip between waypoints"
+            waypoints.append(res.q)
         return np.stack(waypoints), ""
 
 
 def candidate_approaches(centre_m: np.ndarray, radius_m: float, free_directions) -> list[ApproachPoses]:
-    """Approach poses for every free direction perception found, the most open first."""
+    """Approach poses for every free direction perception found, the most open first; then the same
+    directions with the hand rolled (``APPROACH_ROLLS_RAD``), for when the default finger layout meets
+    wood."""
     free = sorted((d for d in free_directions if d.free), key=lambda d: -d.clearance_m)
     standoff = radius_m + OPEN_HAND_REACH_M
     depth = -(PALM_TO_TCP_M - radius_m - 0.004)  # TCP short of the centre so the palm just meets the fruit
-    return [approach_poses(d.name, centre_m, np.asarray(d.direction_world), standoff, depth) for d in free]
+    return [approach_poses(d.name if roll == 0.0 else f"{d.name}@{math.degrees(roll):+.0f}", centre_m,
+                           np.asarray(d.direction_world), standoff, depth, roll_rad=roll)
+            for roll in APPROACH_ROLLS_RAD for d in free]
 
 
 def wrist_reading_n(robot: Robot, joint_index: int) -> np.ndarray:
