@@ -23,6 +23,7 @@ import pybullet as p
 from perception.camera import CameraModel
 from perception.capture import capture, release_renderer, select_renderer
 from perception.pipeline import Percept, perceive_frame, view_quality
+from planning.goal_set import lift_offsets_m
 from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
 from workcell.bins import RackBin
@@ -55,19 +56,32 @@ clear of wood, bins and hanging fruit (1 cm made some pre-grasp poses near spurs
 VISION_DIAMETER_SIGMA_M = 0.0005
 WEIGHING_SIGMA_KG = 0.03
 DENSITY_RELATIVE_SIGMA = 0.04
-TARE_SETTLE_S = 0.1
+NO_FRUIT_SHARE = 0.1
+"""A wrist reading below this share of the fruit's estimated weight (twice, after a settle) means no free
+fruit in the hand: the stem still holds it, or the fingers close on something else (a fruit lodged in
+the hand by an earlier failure read -40 to -50 g). A free fruit that rests on a leaf or a neighbour while
+it is weighed can read a quarter of its weight (a 92 g apple read 23 g), so that is only implausible."""
+PLAUSIBLE_SHARE = (0.3, 3.0)
+"""A free fruit's wrist reading lies within these shares of its estimated weight; outside, the grade
+comes from vision alone."""
 RELEASE_S = 0.25
 """Time the fingers get to open over a bin."""
+RELEASE_WAIT_S = 0.4
+"""Then at most this long for the fruit to leave the open hand (it rolls off the thumb)."""
+TOUCH_N = 0.2
+"""A tactile reading above this normal force is a touch."""
 LANDING_S = 0.3
 """Then the fruit falls about 20 cm and comes to rest; the bin's contents are read after this. The
 arm does not wait for it: it starts the next reach, and the landing is checked (the bin's load cell,
 scored from the truth) once this much time has passed."""
-"""The arm holds still this long before the force sensor is zeroed with the empty, preshaped hand."""
 NEIGHBOUR_RADIUS_M = 0.15
 """Fruit this close to the target may be brushed on the straight approach and pull-back (see
 Episode._neighbours_of): the open hand's reach around the fruit."""
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
+
+DISCOVERY_VISIBLE_MIN = 0.5
+"""A fruit first seen by the wrist camera joins the work list when at least this much of it shows."""
 
 TRAVEL_CONFIGURATION = 3
 """The hand moves between picks open in centripetal pinch shape (fingers straight, 120 degrees apart):
@@ -274,12 +288,30 @@ class Episode:
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
             self._last_wrist_rgb = frame.rgb
             percepts = perceive_frame(frame, self.priors, self.settings)
+        self._note_discoveries(percepts)
         best, best_d = None, MATCH_RADIUS_M
         for q in percepts:
             d = float(np.linalg.norm(np.asarray(q.measurement.centre_world_m) - expected_centre_m))
             if d < best_d and "cut_by_border" not in q.measurement.flags:
                 best, best_d = q, d
         return best
+
+    def _note_discoveries(self, percepts: list[Percept]) -> None:
+        """Fruit the wrist camera sees up close that the platform cameras missed (behind leaves or other
+        fruit from the platform) join the work list. Only whole, well-seen views in the working section:
+        the fingers or a leaf edge in the close view must not send the arm after a fragment."""
+        section = self.scenario.episode.working_section
+        known = [np.asarray(q.measurement.centre_world_m) for q in self._survey_cache or []] + list(self.handled_centres)
+        for q in percepts:
+            m = q.measurement
+            centre = np.asarray(m.centre_world_m)
+            if ("cut_by_border" in m.flags or m.visible_fraction < DISCOVERY_VISIBLE_MIN
+                    or not section.contains(centre, -0.05)):
+                continue
+            if all(np.linalg.norm(centre - c) > MATCH_RADIUS_M for c in known):
+                log.debug("wrist camera: a fruit the survey missed at %s", np.round(centre, 3))
+                self._survey_cache = [*(self._survey_cache or []), q]
+                known.append(centre)
 
     def choose(self, percept: Percept) -> Ranking:
         m = percept.measurement
@@ -418,6 +450,11 @@ class Episode:
                     blocked_lines.append((a, res.q))
                     continue
                 move = self.mover.plan_to(checker, res.q)
+                if not move.ok and "timeout" in move.reason:  # other lift heights of the same pose
+                    goals = self.mover.goal_set(checker, a.pre_grasp, res.q, accept=lambda q, a=a: self._approach_is_open(
+                        checker, q, likely, centre, m.diameter_m, a, allowance))
+                    if len(goals) > 1:
+                        move = self.mover.plan_to(checker, goals)
                 if move.ok:
                     target.approach = a
                     break
@@ -523,8 +560,6 @@ class Episode:
         # detach: pull back along the approach, twisting (apples) or clipped first (citrus)
         fruit = self.scene.fruit_of_body(fruit_body) if fruit_body is not None else None
         clip = fruit is not None and fruit.detach_method == "clip"
-        if clip and fruit.attached:
-            self.scene.clip(fruit.id)  # the clipper on the hand cuts the stem while the fingers hold
         checker = self.mover.checker(allowed=((fruit_body,) if fruit_body is not None else ()) + self._neighbours_of(centre))
         try:
             for pull_m in (PULL_BACK_M, 0.5 * PULL_BACK_M):  # a shorter pull where the full one is blocked
@@ -534,9 +569,11 @@ class Episode:
                     break
         finally:
             checker.close()
-        if path is None:
+        if path is None:  # planned before the stem is cut: a blocked pull-back leaves the fruit on its stem
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", why)
+        if clip and fruit.attached:
+            self.scene.clip(fruit.id)  # the clipper on the hand cuts the stem while the fingers hold
         if not clip:
             path = path.copy()
             path[:, 6] += np.linspace(0.0, TWIST_RAD, len(path))
@@ -550,13 +587,19 @@ class Episode:
             return float(wrist_reading_n(self.robot, self.ft_joint)[2] - tare[2]) / GRAVITY_M_S2
 
         def plausible(kg: float) -> bool:
-            return 0.3 * m.weight_kg < kg < 3.0 * m.weight_kg
+            return PLAUSIBLE_SHARE[0] * m.weight_kg < kg < PLAUSIBLE_SHARE[1] * m.weight_kg
 
         mass_kg = weighed_kg()
         if not plausible(mass_kg):  # a transient (the fruit settling in the grip, a brushed neighbour): again
             self._settle(WEIGH_SETTLE_S)
             mass_kg = weighed_kg()
         target.record.estimated_mass_kg = mass_kg
+        if mass_kg < NO_FRUIT_SHARE * m.weight_kg:
+            # The hand carries no free fruit: the stem still holds it, or the fingers press on something
+            # else. Placing now would carry that to the bin and leave the target on the tree.
+            self.hand.open(self.sim)
+            return AttemptResult(configuration, False, "detach",
+                                 f"the wrist feels {mass_kg * 1000:.0f} g, not a free fruit of ~{m.weight_kg * 1000:.0f} g")
         if not plausible(mass_kg):
             # Still not a free fruit's weight while the fingers hold it: grade from vision alone and carry
             # on (opening the hand here only dropped fruit that were free: 6 of 320 in a 4-seed bench).
@@ -698,6 +741,18 @@ class Episode:
                     return MoveResult(False, f"no collision-free posture over bin {grade} at lift {lift:.2f} m")
                 self._bin_q[grade] = q_goal[1:].copy()
             move = self.mover.plan_to(checker, q_goal)
+            if not move.ok and "timeout" in move.reason:
+                # The posture over the bin does not depend on the lift: the same arm joints at other lift
+                # heights are other goals for the way out of the canopy (opening the hand there drops it).
+                goals = [q_goal]
+                with checker.session():
+                    for offset in lift_offsets_m(span_m=0.3, step_m=0.1)[1:]:
+                        q = q_goal.copy()
+                        q[0] = lift + offset
+                        if checker.lower[0] <= q[0] <= checker.upper[0] and checker.is_valid(q):
+                            goals.append(q)
+                if len(goals) > 1:
+                    move = self.mover.plan_to(checker, np.stack(goals))
         finally:
             checker.close()
         if not move.ok:
@@ -705,6 +760,14 @@ class Episode:
         if self._fingers_touching() < 2:
             return MoveResult(False, "the fruit was lost on the way to the bin")
         self.hand.open(self.sim, timeout_s=RELEASE_S)
+
+        def hand_empty() -> bool:  # tactile: no phalanx and no palm contact left
+            return self._fingers_touching() == 0 and (
+                fruit_body is None or self.hand.palm_contact_n(fruit_body) < TOUCH_N)
+
+        # The arm moves on while the fruit falls (see land()), but not while it still rolls off the thumb:
+        # an arm swinging away then flings it past the bin.
+        self.sim.run_for(RELEASE_WAIT_S, until=hand_empty)
         return MoveResult(True)
 
     def _settle(self, duration_s: float) -> None:
@@ -716,7 +779,7 @@ class Episode:
     def _fingers_touching(self) -> int:
         """Tactile: how many fingers feel a contact with anything outside the robot."""
         contacts = self.hand.contacts_any()
-        return sum(1 for forces in contacts.values() if sum(forces.values()) > 0.2)
+        return sum(1 for forces in contacts.values() if sum(forces.values()) > TOUCH_N)
 
     def _body_near(self, centre_m: np.ndarray) -> int | None:
         """The body at the point perception measured (a ray pick: the robot knows where it reaches)."""
