@@ -153,7 +153,7 @@ def run_one(scenario, seed, renderer_name, camera):
         p.disconnect(physicsClientId=client)
 
 
-def run_scene(scenario, seed, renderer_name, hidden_spur=True):
+def run_scene(scenario, seed, renderer_name, hidden_spur=False):
     """The real shipped scene: every platform camera's frame scored on its own, and the merged survey.
 
     Returns per-frame records (fruit 0.4-1.2 m from that camera), truth rows, false positives, and the
@@ -273,9 +273,9 @@ def main(argv=None) -> int:
     ap.add_argument("--renderers", default="tiny,egl", help="comma-separated; accuracy is reported per renderer")
     ap.add_argument("--scenarios", default="apple,citrus", help="comma-separated shipped scenario names")
     ap.add_argument("--first-seed", type=int, default=0)
-    ap.add_argument("--hidden-spur", choices=("on", "off"), default="on",
+    ap.add_argument("--hidden-spur", choices=("on", "off"), default="off",
                     help="free space: assume a fruit's unseen spur may run along any path the camera cannot "
-                         "rule out (on, the default) or trust unseen space as free (off, the old estimate)")
+                         "rule out (on) or trust unseen space as free (off, the shipped setting)")
     ap.add_argument("--json", metavar="PATH")
     args = ap.parse_args(argv)
     if args.source == "synthetic":

@@ -43,12 +43,18 @@ def perception_settings(scenario) -> PerceptionSettings:
     an obstacle; the hand's cylinder is its palm (68 mm: the straight fingers of the travel shape ride
     inside it on the 55 mm track). The planner then checks each approach with the hand's real preshape,
     so this is the coarse filter, and a wider cylinder only turned reachable fruit into "no free
-    direction" (citrus seeds 1 and 2: 12 fruit with 75 mm, 7 with 68 mm)."""
+    direction" (citrus seeds 1 and 2: 12 fruit with 75 mm, 7 with 68 mm).
+
+    Unseen space is trusted (``hidden_spur=False``) for the same reason: the planner checks every
+    direction against its world model, so a wrongly free direction costs one planning attempt, while a
+    wrongly blocked one can cost a reachable fruit. With the hidden-spur test on, citrus seed 2 had 7
+    "no free direction" fruit instead of 3, and the fruit verdicts agreed less with the truth (92.5 %
+    against 95.5 % on 20 citrus seeds; per direction it agrees more: docs/perception.md)."""
     from urdf.generate import PALM_RADIUS_M
 
     leaves = scenario.orchard.leaves
     fs = FreeSpaceSettings(hand_radius_m=PALM_RADIUS_M, ignore_leaves=not leaves.collide,
-                           leaf_colour_rgb=tuple(leaves.colour_rgb))
+                           leaf_colour_rgb=tuple(leaves.colour_rgb), hidden_spur=False)
     return PerceptionSettings(measure=MeasureSettings(free_space=fs))
 
 
