@@ -8,9 +8,9 @@ the caller's goal first, then one solution per lift offset, the smallest offsets
 joint limits and accepted by the validity function, until ``max_goals``. ``plan(start, goals_q, ...)``
 then plans to whichever it reaches (OMPL's ``GoalStates``).
 
-The hand's roll about the approach axis is *not* varied: the hand travels in configuration 3 (fingers at
-0 / -90 / 180 deg: no rotational symmetry) and the grasp wants the thumb below the fruit, so a rolled
-pre-grasp pose is a different task, not another solution of the same one.
+The hand's roll about the approach axis is *not* varied here: a roll moves the fingers, so a rolled
+pre-grasp is another task (another TCP pose), not another solution of the same one. The episode tries
+rolled approaches as candidates of their own (``workcell.pick.APPROACH_ROLLS_RAD``).
 """
 
 from __future__ import annotations
