@@ -56,14 +56,11 @@ clear of wood, bins and hanging fruit (1 cm made some pre-grasp poses near spurs
 VISION_DIAMETER_SIGMA_M = 0.0005
 WEIGHING_SIGMA_KG = 0.03
 DENSITY_RELATIVE_SIGMA = 0.04
-NO_FRUIT_SHARE = 0.1
-"""A wrist reading below this share of the fruit's estimated weight (twice, after a settle) means no free
-fruit in the hand: the stem still holds it, or the fingers close on something else (a fruit lodged in
-the hand by an earlier failure read -40 to -50 g). A free fruit that rests on a leaf or a neighbour while
-it is weighed can read a quarter of its weight (a 92 g apple read 23 g), so that is only implausible."""
 PLAUSIBLE_SHARE = (0.3, 3.0)
-"""A free fruit's wrist reading lies within these shares of its estimated weight; outside, the grade
-comes from vision alone."""
+"""A free fruit's wrist reading lies within these shares of its estimated weight; outside (twice, after a
+settle), the grade comes from vision alone. Not a test of "no fruit in the hand": free fruit held by
+the fingers read as little as 8 g of 106 g and as much as -2.1 kg (a finger against wood), and opening
+the hand on such a reading dropped 5 free apples in 14 seeds."""
 RELEASE_S = 0.25
 """Time the fingers get to open over a bin."""
 RELEASE_WAIT_S = 0.4
@@ -594,12 +591,6 @@ class Episode:
             self._settle(WEIGH_SETTLE_S)
             mass_kg = weighed_kg()
         target.record.estimated_mass_kg = mass_kg
-        if mass_kg < NO_FRUIT_SHARE * m.weight_kg:
-            # The hand carries no free fruit: the stem still holds it, or the fingers press on something
-            # else. Placing now would carry that to the bin and leave the target on the tree.
-            self.hand.open(self.sim)
-            return AttemptResult(configuration, False, "detach",
-                                 f"the wrist feels {mass_kg * 1000:.0f} g, not a free fruit of ~{m.weight_kg * 1000:.0f} g")
         if not plausible(mass_kg):
             # Still not a free fruit's weight while the fingers hold it: grade from vision alone and carry
             # on (opening the hand here only dropped fruit that were free: 6 of 320 in a 4-seed bench).
