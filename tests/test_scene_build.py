@@ -174,16 +174,19 @@ def test_leaves_occlude_some_fruit_partly_and_never_hide_a_fruit_centre(client, 
     assert min(best.values()) > 0.0  # but no fruit in view is hidden from every camera
 
 
-def test_egl_and_tiny_renderers_draw_every_fruit_at_its_own_size(scenario):
+def test_egl_and_tiny_renderers_draw_every_fruit_at_its_own_size(scenario, tmp_path, monkeypatch):
     """The EGL plugin caches meshes by file name and applies meshScale once per name: each fruit and
     leaf must get its own name, or every fruit would be drawn at the first one's size. Same seed on
-    two clients, one per renderer: each fruit's pixel count must agree. No mesh files are left behind."""
+    two clients, one per renderer: each fruit's pixel count must agree. No mesh files are left behind
+    (in a temporary folder of this test's own: other processes building scenes meanwhile, a bench run
+    say, have theirs in the system's)."""
     import tempfile
     from pathlib import Path
 
     from perception.camera import CameraModel, look_at
     from perception.capture import capture_with_truth, select_renderer, tiny_renderer
 
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     leftovers = set(Path(tempfile.gettempdir()).glob("fruit_workcell_build_*"))
     counts = {}
     for prefer in ("egl", "tiny"):
