@@ -79,6 +79,22 @@ class StageClock:
         return _Timer()
 
 
+def closed_form_arm_solutions(robot: Robot, world_from_flange: np.ndarray, lift_m: float,
+                              reference_q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[np.ndarray]:
+    """The UR5e's exact solutions (``planning.ur_ik``) for a flange pose in the world with the lift at
+    ``lift_m``, each shifted by whole turns nearest ``reference_q``'s arm joints and kept only within
+    ``lower``/``upper``; as ``[lift, six arm joints]``, unsorted. The closed form is of the DH model, so
+    a caller verifies a solution by forward kinematics before trusting it."""
+    world_from_arm_base = robot.world_from_base() @ base_link_from_arm_base(lift_m)
+    target = np.linalg.inv(world_from_arm_base) @ world_from_flange
+    out: list[np.ndarray] = []
+    for sol in ur_ik(target, [r.d_m for r in UR5E_DH], [r.a_m for r in UR5E_DH]):
+        q = nearest_equivalent(sol, reference_q[1:], lower[1:], upper[1:])
+        if q is not None:
+            out.append(np.concatenate([[lift_m], q]))
+    return out
+
+
 @dataclass(frozen=True)
 class MoveResult:
     ok: bool
@@ -163,20 +179,12 @@ class Mover:
         world_from_tcp[:3, :3] = pose.rotation()
         world_from_tcp[:3, 3] = pose.position_m
         world_from_flange = world_from_tcp @ np.linalg.inv(self._tcp_in_flange)
-        d = [r.d_m for r in UR5E_DH]
-        a = [r.a_m for r in UR5E_DH]
         lo, hi = self.robot.arm_lower, self.robot.arm_upper
-        base_z = float((self.robot.world_from_base() @ base_link_from_arm_base(0.0))[2, 3]) + d[0]
-        out: list[np.ndarray] = []
+        base_z = float((self.robot.world_from_base() @ base_link_from_arm_base(0.0))[2, 3]) + UR5E_DH[0].d_m
         lifts = [lift_m] if lift_m is not None else [
             float(np.clip(pose.position_m[2] - base_z + offset, lo[0], hi[0])) for offset in lift_offsets_m]
-        for lift in lifts:
-            world_from_arm_base = self.robot.world_from_base() @ base_link_from_arm_base(lift)
-            target = np.linalg.inv(world_from_arm_base) @ world_from_flange
-            for sol in ur_ik(target, d, a):
-                q = nearest_equivalent(sol, reference_q[1:], lo[1:], hi[1:])
-                if q is not None:
-                    out.append(np.concatenate([[lift], q]))
+        out = [q for lift in lifts
+               for q in closed_form_arm_solutions(self.robot, world_from_flange, lift, reference_q, lo, hi)]
         out.sort(key=lambda q: float(np.sum(np.abs(q - reference_q)[1:]) + 2.0 * abs(q[0] - reference_q[0])))
         return out
 

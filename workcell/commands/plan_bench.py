@@ -58,8 +58,8 @@ class ReachQuery:
 
 
 class ClosedFormIK:
-    """Exact UR5e solutions of a TCP pose with the lift held at a given height (the arm's closed form, as
-    ``workcell.pick.Mover.analytic_seeds``), each shifted by whole turns nearest ``reference_q`` and sorted
+    """Exact UR5e solutions of a TCP pose with the lift held at a given height
+    (``workcell.pick.closed_form_arm_solutions``, which the episode's IK seeds use too), each shifted by whole turns nearest ``reference_q`` and sorted
     nearest it first (arm joints); :meth:`reaches` verifies one by the checker's forward kinematics."""
 
     POSITION_TOLERANCE_M = 1e-3
@@ -76,20 +76,13 @@ class ClosedFormIK:
     def solutions(self, position_m: np.ndarray, quat_xyzw: np.ndarray, lift_m: float) -> list[np.ndarray]:
         import pybullet as p
 
-        from planning.ur_ik import nearest_equivalent, ur_ik
-        from urdf.generate import UR5E_DH, base_link_from_arm_base
+        from workcell.pick import closed_form_arm_solutions
 
         world_from_tcp = np.eye(4)
         world_from_tcp[:3, :3] = np.array(p.getMatrixFromQuaternion(np.asarray(quat_xyzw).tolist())).reshape(3, 3)
         world_from_tcp[:3, 3] = position_m
-        world_from_arm_base = self.robot.world_from_base() @ base_link_from_arm_base(lift_m)
-        target = np.linalg.inv(world_from_arm_base) @ world_from_tcp @ self.flange_from_tcp_inv
-        lo, hi = self.checker.lower, self.checker.upper
-        out = []
-        for sol in ur_ik(target, [r.d_m for r in UR5E_DH], [r.a_m for r in UR5E_DH]):
-            q = nearest_equivalent(sol, self.reference_q[1:], lo[1:], hi[1:])
-            if q is not None:
-                out.append(np.concatenate([[lift_m], q]))
+        out = closed_form_arm_solutions(self.robot, world_from_tcp @ self.flange_from_tcp_inv, lift_m,
+                                        self.reference_q, self.checker.lower, self.checker.upper)
         out.sort(key=lambda q: float(np.sum(np.abs(q - self.reference_q)[1:])))
         return out
 
