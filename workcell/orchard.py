@@ -187,8 +187,8 @@ def segments_cross_ellipsoids(a: np.ndarray, b: np.ndarray, centres: np.ndarray,
 # --- bodies --------------------------------------------------------------------------------------
 
 
-def _quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
-    """Quaternion (xyzw) turning +z onto ``direction``."""
+def quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
+    """Quaternion (xyzw) turning +z onto ``direction`` (capsules lie along their local z)."""
     d = direction / np.linalg.norm(direction)
     z = np.array([0.0, 0.0, 1.0])
     axis = np.cross(z, d)
@@ -236,7 +236,7 @@ def create_wood_body(client: int, tree: TreeGeometry, colour_rgb: tuple[float, f
     origin = tree.base_m
     mids = (0.5 * (a + b) - origin).tolist()
     lengths = np.linalg.norm(b - a, axis=1)
-    quats = [_quat_z_to(bb - aa) for aa, bb in zip(a, b, strict=True)]
+    quats = [quat_z_to(bb - aa) for aa, bb in zip(a, b, strict=True)]
     chunks = [sorted(group.tolist()) for group in
               spatial_groups(0.5 * (a + b), np.arange(len(r)), MAX_COMPOUND_CHILDREN)]
     collisions = [

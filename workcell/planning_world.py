@@ -40,7 +40,7 @@ import numpy as np
 import pybullet as p
 
 from planning.pybullet_checker import GROUP_OBSTACLE, MASK_OBSTACLE
-from workcell.orchard import LEAVES_PER_BODY
+from workcell.orchard import LEAVES_PER_BODY, MAX_COMPOUND_CHILDREN, quat_z_to, spatial_groups
 
 log = logging.getLogger(__name__)
 
@@ -57,39 +57,11 @@ larger range only costs: at 0.1 m a check took ~2x as long (more broadphase pair
 for the same verdicts; 0 loses penetrations (measured: 1,041 vs 958 of 1,200 states on reach motions
 judged valid). The simulation's own value is both safe and cheap, and leaves the process global alone."""
 
-MAX_COMPOUND_CHILDREN = 16
-"""pybullet's createCollisionShapeArray keeps at most 16 children (the rest silently do not collide)."""
-
 PARKED_FRUIT_M = (0.0, 0.0, -50.0)
 """Where a fruit sphere waits while its fruit is off the stem: far below the (raised) ground."""
 
 LEAF_BOX_FRACTION = 0.8
 """Colliding leaf clusters are boxes of this fraction of their semi-axes (as ``orchard.create_leaf_bodies``)."""
-
-
-
-def _quat_z_to(direction: np.ndarray) -> tuple[float, float, float, float]:
-    """Quaternion (xyzw) turning +z onto ``direction`` (capsules are along their local z)."""
-    d = direction / np.linalg.norm(direction)
-    axis = np.array([-d[1], d[0], 0.0])  # z x d
-    s = float(np.linalg.norm(axis))
-    if s < 1e-9:
-        return (0.0, 0.0, 0.0, 1.0) if d[2] > 0 else (1.0, 0.0, 0.0, 0.0)
-    angle = float(np.arctan2(s, d[2]))
-    axis /= s
-    h = float(np.sin(0.5 * angle))
-    return (float(axis[0] * h), float(axis[1] * h), float(axis[2] * h), float(np.cos(0.5 * angle)))
-
-
-def _spatial_groups(points: np.ndarray, index: np.ndarray, size: int) -> list[np.ndarray]:
-    """Split ``index`` into groups of at most ``size`` nearby points (median cuts along the widest axis)."""
-    if len(index) <= size:
-        return [index]
-    pts = points[index]
-    axis = int(np.argmax(pts.max(axis=0) - pts.min(axis=0)))
-    order = index[np.argsort(pts[:, axis], kind="stable")]
-    half = len(order) // 2
-    return _spatial_groups(points, order[:half], size) + _spatial_groups(points, order[half:], size)
 
 
 class PlanningWorld:
@@ -199,12 +171,12 @@ class PlanningWorld:
         mids = 0.5 * (a + b)
         lengths = np.maximum(np.linalg.norm(b - a, axis=1), 1e-6)
         bodies = []
-        for group in _spatial_groups(mids, np.arange(len(r)), MAX_COMPOUND_CHILDREN):
+        for group in spatial_groups(mids, np.arange(len(r)), MAX_COMPOUND_CHILDREN):
             origin = mids[group].mean(axis=0)
             shape = p.createCollisionShapeArray(
                 shapeTypes=[p.GEOM_CAPSULE] * len(group), radii=(r[group] + clearance_m).tolist(),
                 lengths=lengths[group].tolist(), collisionFramePositions=(mids[group] - origin).tolist(),
-                collisionFrameOrientations=[_quat_z_to(b[i] - a[i]) if lengths[i] > 1e-6 else (0, 0, 0, 1)
+                collisionFrameOrientations=[quat_z_to(b[i] - a[i]) if lengths[i] > 1e-6 else (0, 0, 0, 1)
                                             for i in group],
                 physicsClientId=client)
             bodies.append(cls._static(client, shape, origin))
