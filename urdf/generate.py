@@ -465,7 +465,8 @@ def disabled_pairs(robot) -> list[DisabledPair]:
         for part in hand_parts:
             add(wrist, part, "Never")
     add("wrist_1_link", "wrist_3_link", "Never")
-    add("wrist_1_link", "palm", "Never")
+    # not ("wrist_1_link", "palm"): with wrist 2 folded the palm's back reaches wrist 1 (up to 9 mm deep
+    # on a wrist-2 x wrist-3 grid); the planner must see it
     add("shoulder_link", "lift_carriage", "Adjacent")
     add("lift_mast", "arm_base_link", "Adjacent")
     add("lift_mast", "shoulder_link", "Never")
