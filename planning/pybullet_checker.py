@@ -19,13 +19,22 @@ way: a second DIRECT client with static, inflated copies of the obstacles and th
 robot's base for good. A check there skips the simulated world's fruit-on-stem pairs, and the inflation
 is a real clearance (Bullet reports penetrations only, so ``margin_m`` in the simulated world does
 nothing). Body ids stay the simulated ones in this class's interface; the world maps them.
+
+The twin is loaded with its fixed links merged into their parents (:func:`load_twin`): 18 links instead
+of the URDF's 29, which makes a check about a third cheaper (pybullet's joint reset and collision pass
+scale with the links). The interface keeps the URDF's names and the simulated robot's joint indices;
+the TCP is a fixed offset on the link it was merged into, and the self-collision rules are carried over
+pair by pair (:meth:`CollisionChecker._ignored_self_pairs`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import logging
 import math
+import os
+import sys
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from typing import Any, Protocol
@@ -60,6 +69,82 @@ MASK_OBSTACLE = GROUP_TWIN_MOVING | GROUP_ATTACHED | 1  # 1: pybullet's default 
 MASK_TWIN_MOVING = GROUP_OBSTACLE | GROUP_TWIN_MOVING | GROUP_TWIN_BASE
 MASK_TWIN_BASE = GROUP_TWIN_MOVING
 MASK_ATTACHED = GROUP_OBSTACLE
+
+
+TWIN_FLAGS = p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
+"""How the twin is loaded: self-collision on, a link and its direct parent never checked."""
+
+
+def load_twin(client: int, urdf_path: Any, base_position_m: Sequence[float], base_orientation_xyzw: Sequence[float],
+              *, merge_fixed_links: bool = True) -> int:
+    """Load the robot's URDF as a planning twin (fixed base, :data:`TWIN_FLAGS`) on ``client``, its base
+    link frame (the URDF's, see :func:`base_link_frame`) at the given pose.
+
+    ``merge_fixed_links`` (the default) folds every link on a fixed joint into its parent
+    (``URDF_MERGE_FIXED_LINKS``: the rack bins and the arm base into the lift carriage, the flange, palm,
+    TCP, wrist camera and thumb base into the last wrist link; 29 links become 18). The collision
+    geometry is the same; a check costs ~35 % less (measured: joint reset + collision pass + contact
+    read ~75 -> ~49 us). pybullet reports the merge on the C-level standard output, which is sent to
+    /dev/null while loading (standard output may carry a JSON document).
+    """
+    flags = TWIN_FLAGS | (p.URDF_MERGE_FIXED_LINKS if merge_fixed_links else 0)
+    sys.stdout.flush()
+    saved = os.dup(1)
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, 1)
+        return p.loadURDF(str(urdf_path), basePosition=[float(v) for v in base_position_m],
+                          baseOrientation=[float(v) for v in base_orientation_xyzw], useFixedBase=True, flags=flags,
+                          physicsClientId=client)
+    finally:
+        with contextlib.suppress(OSError, AttributeError):  # the report may still sit in C's stdio buffer
+            ctypes.CDLL(None).fflush(None)
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(devnull)
+
+
+def base_link_frame(client: int, body: int) -> tuple[Sequence[float], Sequence[float]]:
+    """The world pose (position, xyzw) of a body's base *link* frame, the URDF's; pybullet's base pose
+    (``getBasePositionAndOrientation``) is the base's inertial frame, which differs when the base's
+    inertial origin is not at its link origin (and moves when fixed links are merged into the base)."""
+    com_pos, com_orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
+    local_pos, local_orn = p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]
+    return p.multiplyTransforms(com_pos, com_orn, *p.invertTransform(local_pos, local_orn), physicsClientId=client)
+
+
+@dataclass(frozen=True)
+class _Tree:
+    """A loaded body's kinematic tree by pybullet index (-1: the base): names, parents, joint types."""
+
+    link_names: dict[int, str]
+    joint_names: dict[int, str]
+    parents: dict[int, int]
+    joint_types: dict[int, int]
+
+    @classmethod
+    def read(cls, client: int, body: int) -> _Tree:
+        infos = [p.getJointInfo(body, j, physicsClientId=client) for j in range(p.getNumJoints(body,
+                                                                                             physicsClientId=client))]
+        links = {-1: p.getBodyInfo(body, physicsClientId=client)[0].decode()}
+        links.update({int(i[0]): i[12].decode() for i in infos})
+        return cls(links, {int(i[0]): i[1].decode() for i in infos}, {int(i[0]): int(i[16]) for i in infos},
+                   {int(i[0]): int(i[2]) for i in infos})
+
+    def carrier(self, link: int, names: set[str]) -> str:
+        """The name of the nearest link at or above ``link`` whose name is in ``names``, going up fixed
+        joints only (where ``URDF_MERGE_FIXED_LINKS`` puts a link)."""
+        while self.link_names[link] not in names and link != -1 and self.joint_types[link] == p.JOINT_FIXED:
+            link = self.parents[link]
+        if self.link_names[link] not in names:
+            raise ValueError(f"link {self.link_names[link]!r} is not in the twin")
+        return self.link_names[link]
+
+    def root(self, link: int, joints: set[int]) -> int:
+        """The nearest link at or above ``link`` that is the child of one of ``joints`` (-1: the base)."""
+        while link != -1 and link not in joints:
+            link = self.parents[link]
+        return link
 
 
 class PlanningWorldLike(Protocol):
@@ -132,7 +217,7 @@ class CollisionChecker:
         target: TargetAllowance | None = None,
         world: PlanningWorldLike | None = None,
     ) -> None:
-        rclient, self._robot_id, arm_joints, tcp_link, urdf_path = _robot_parts(robot)
+        rclient, self._robot_id, robot_arm_joints, tcp_link, urdf_path = _robot_parts(robot)
         if rclient != client:
             raise ValueError("the robot lives on another pybullet client")
         if not margin_m >= 0.0:
@@ -150,8 +235,7 @@ class CollisionChecker:
         # in a planning world the margin is in the geometry (inflated obstacles), contacts are penetrations
         self.margin_m = float(margin_m) if world is None else 0.0
         self._sim_body_of: dict[int, int] = {} if world is None else dict(world.sim_body_of)
-        self._arm_joints = list(arm_joints)
-        self._dof = len(self._arm_joints)
+        self._dof = len(robot_arm_joints)
         self.lower = np.array(robot.arm_lower, dtype=float)
         self.upper = np.array(robot.arm_upper, dtype=float)
         self._lower_list = (self.lower - 1e-9).tolist()
@@ -163,30 +247,41 @@ class CollisionChecker:
         self.checks = 0
         self._session_depth = 0
 
-        base_pos, base_orn = p.getBasePositionAndOrientation(self._robot_id, physicsClientId=client)
-        self._base_pos = np.array(base_pos)
-        self._base_orn = tuple(base_orn)
+        frame_pos, frame_orn = base_link_frame(client, self._robot_id)
         if world is None:
-            self.twin_id = p.loadURDF(
-                str(urdf_path), basePosition=(self._base_pos + PARK_OFFSET_M).tolist(),
-                baseOrientation=self._base_orn, useFixedBase=True,
-                flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
-                physicsClientId=client,
-            )
-        else:  # the world's twin stands on the robot's base for good: nothing else moves there
+            self.twin_id = load_twin(client, urdf_path, (np.array(frame_pos) + PARK_OFFSET_M).tolist(), frame_orn)
+        else:
             world.refresh()
             self.twin_id = world.twin_id
-            p.resetBasePositionAndOrientation(self.twin_id, base_pos, base_orn, physicsClientId=self.client)
         client = self.client  # from here on: the twin's client
-        n = p.getNumJoints(self.twin_id, physicsClientId=client)
-        infos = [p.getJointInfo(self.twin_id, j, physicsClientId=client) for j in range(n)]
-        self._link_names = {-1: p.getBodyInfo(self.twin_id, physicsClientId=client)[0].decode()}
-        self._link_names.update({int(i[0]): i[12].decode() for i in infos})
+        # pybullet places a base by its inertial frame, which merging moves: the twin's base pose that puts
+        # its URDF base frame on the robot's
+        local = p.getDynamicsInfo(self.twin_id, -1, physicsClientId=client)[3:5]
+        base_pos, base_orn = p.multiplyTransforms(frame_pos, frame_orn, *local, physicsClientId=client)
+        self._base_pos = np.array(base_pos)
+        self._base_orn = tuple(base_orn)
+        if world is not None:  # the world's twin stands on the robot's base for good: nothing else moves there
+            p.resetBasePositionAndOrientation(self.twin_id, base_pos, base_orn, physicsClientId=client)
+        twin = _Tree.read(client, self.twin_id)
+        n = len(twin.joint_names)
+        robot_tree = _Tree.read(self.sim_client, self._robot_id)  # the URDF's own links (nothing merged)
+        self._link_names = dict(twin.link_names)
         self._link_index = {name: idx for idx, name in self._link_names.items()}
-        self._tcp_link = self._link_index[tcp_link]
-        parents = {int(i[0]): int(i[16]) for i in infos}
-        self._parents = parents
-        self._ignored_self = self._ignored_self_pairs(disabled_pairs, parents)
+        twin_joint = {name: j for j, name in twin.joint_names.items()}
+        # the twin's joints by the simulated robot's indices (they differ once fixed links are merged)
+        self._twin_joint_of = {j: twin_joint[name] for j, name in robot_tree.joint_names.items() if name in twin_joint}
+        self._arm_joints = [self._twin_joint_of[j] for j in robot_arm_joints]
+        # every URDF link -> the twin link that carries it: itself, or the one it was merged into
+        self._twin_link_of = {name: self._link_index[robot_tree.carrier(link, set(self._link_index))]
+                              for link, name in robot_tree.link_names.items()}
+        self.merged_links = {self._link_names[t]: tuple(name for name, into in self._twin_link_of.items() if into == t)
+                             for t in self._link_names}
+        """Twin link name -> the URDF links it carries (itself first)."""
+        self._tcp_link = self._twin_link_of[tcp_link]
+        self._robot_tree = robot_tree
+        self._tcp_offset = self._offset_on_twin_link(tcp_link)
+        self._parents = dict(twin.parents)
+        self._ignored_self = self._ignored_self_pairs(disabled_pairs, robot_tree, set(robot_arm_joints))
 
         # pairs that never count are not computed at all (the hand's links overlap all the time)
         for pair in self._ignored_self:
@@ -199,9 +294,12 @@ class CollisionChecker:
                 for b in range(-1, p.getNumJoints(self._robot_id, physicsClientId=self.sim_client)):
                     p.setCollisionFilterPair(self.twin_id, self._robot_id, a, b, 0, physicsClientId=client)
         # copy every non-arm joint (the hand's preshape) from the real robot, then freeze the twin
-        movable = [j for j in range(n) if infos[j][2] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
+        movable = [j for j in range(n) if twin.joint_types[j] in (p.JOINT_REVOLUTE, p.JOINT_PRISMATIC)]
         self._arm_dof_slots = [movable.index(j) for j in self._arm_joints]  # positions in IK's output
         self._hand_joints = [j for j in movable if j not in set(self._arm_joints)]
+        robot_of = {t: r for r, t in self._twin_joint_of.items()}
+        self._robot_hand_joints = [robot_of[j] for j in self._hand_joints]
+        """The same joints as :attr:`_hand_joints`, by the simulated robot's indices."""
         self.sync_hand()
         if world is None:  # the simulated world steps between checks; the planning world never does
             p.setJointMotorControlArray(self.twin_id, movable, p.VELOCITY_CONTROL,
@@ -216,37 +314,70 @@ class CollisionChecker:
         self._attached_id: int | None = None
         self._lever_arms: np.ndarray | None = None
         self._spheres: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-        self._revolute = [infos[j][2] == p.JOINT_REVOLUTE for j in self._arm_joints]
-        self._joint_axes_array = np.array([infos[j][13] for j in self._arm_joints], dtype=float)  # child frames
+        self._revolute = [twin.joint_types[j] == p.JOINT_REVOLUTE for j in self._arm_joints]
+        self._joint_axes_array = np.array([p.getJointInfo(self.twin_id, j, physicsClientId=client)[13]
+                                           for j in self._arm_joints], dtype=float)  # child frames
         spheres_links = [link for link in self._link_names if link != -1 and self._rigid_root(link) != -1]
         self._downstream_links = {j: [link for link in spheres_links if self._is_downstream(link, j)]
                                   for j in self._arm_joints}
         self._attached_radius_m = 0.0
-        self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, self._arm_joints,
+        self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, list(robot_arm_joints),
                                                                 physicsClientId=self.sim_client)])
 
     # --- set-up helpers ---------------------------------------------------------------------------------
 
-    def _ignored_self_pairs(self, disabled_pairs: Iterable[frozenset[str]], parents: dict[int, int]) -> frozenset:
-        """Link-index pairs whose contacts never count: SRDF pairs, and pairs with no arm joint between."""
+    def _ignored_self_pairs(self, disabled_pairs: Iterable[frozenset[str]], robot_tree: _Tree,
+                            robot_arm_joints: set[int]) -> frozenset:
+        """Twin link-index pairs whose contacts never count.
+
+        The rules are the URDF's, link by link: a pair of URDF links is ignored when the SRDF disables it,
+        when no arm joint lies between them (the hand's links, rigid to each other at any preshape), or when
+        one is the other's parent. A twin link carries one or more URDF links (:attr:`merged_links`), so a
+        twin pair is ignored when every pair of URDF links with collision geometry it carries is ignored,
+        and always when the two twin links are parent and child (pybullet excludes those itself). Such a
+        pair can carry URDF pairs that were checked (the base against the rack bins, over the lift; the
+        bins against the shoulder, over the pan): ``tests/test_planning_pybullet.py`` checks that those
+        never touch over the joint between them.
+        """
+        disabled = {frozenset(pair) for pair in disabled_pairs}
+        names = robot_tree.link_names
+        geometry = {link for link in names
+                    if p.getCollisionShapeData(self._robot_id, link, physicsClientId=self.sim_client)}
+
+        def ignored_in_urdf(a: int, b: int) -> bool:
+            return (frozenset((names[a], names[b])) in disabled
+                    or robot_tree.root(a, robot_arm_joints) == robot_tree.root(b, robot_arm_joints)
+                    or robot_tree.parents.get(a) == b or robot_tree.parents.get(b) == a)
+
+        carried: dict[int, list[int]] = {}
+        for link, name in names.items():
+            if link in geometry:
+                carried.setdefault(self._twin_link_of[name], []).append(link)
         ignored = set()
-        for pair in disabled_pairs:
-            names = tuple(pair)
-            if len(names) == 2 and all(name in self._link_index for name in names):
-                ignored.add(frozenset(self._link_index[name] for name in names))
-        arm = set(self._arm_joints)
-
-        def rigid_group(link: int) -> int:
-            while link != -1 and link not in arm:
-                link = parents[link]
-            return link
-
         links = list(self._link_names)
         for i, a in enumerate(links):
             for b in links[i + 1:]:
-                if rigid_group(a) == rigid_group(b):
+                if (self._parents.get(a) == b or self._parents.get(b) == a
+                        or all(ignored_in_urdf(x, y) for x in carried.get(a, ()) for y in carried.get(b, ()))):
                     ignored.add(frozenset((a, b)))
         return frozenset(ignored)
+
+    def _offset_on_twin_link(self, link_name: str) -> tuple[tuple, tuple] | None:
+        """The fixed pose of URDF link ``link_name`` in the frame of the twin link that carries it
+        (None: the link is a twin link itself), read off the simulated robot."""
+        carrier = self._link_names[self._twin_link_of[link_name]]
+        if carrier == link_name:
+            return None
+        index = {name: link for link, name in self._robot_tree.link_names.items()}
+
+        def frame(name: str) -> tuple:
+            if index[name] == -1:
+                return p.getBasePositionAndOrientation(self._robot_id, physicsClientId=self.sim_client)
+            return p.getLinkState(self._robot_id, index[name], computeForwardKinematics=True,
+                                  physicsClientId=self.sim_client)[4:6]
+
+        inv_pos, inv_orn = p.invertTransform(*frame(carrier))
+        return p.multiplyTransforms(inv_pos, inv_orn, *frame(link_name))
 
     def _is_downstream(self, link: int, joint: int) -> bool:
         """True when ``joint`` (a child link's index) is ``link`` or one of its ancestors."""
@@ -273,18 +404,18 @@ class CollisionChecker:
         """
         if not self._hand_joints:
             return
-        states = p.getJointStates(self._robot_id, self._hand_joints, physicsClientId=self.sim_client)
+        states = p.getJointStates(self._robot_id, self._robot_hand_joints, physicsClientId=self.sim_client)
         p.resetJointStatesMultiDof(self.twin_id, self._hand_joints, [[s[0]] for s in states],
                                    physicsClientId=self.client)
 
     def set_hand_q(self, joint_q: dict[int, float]) -> None:
         """Put the twin's hand joints (robot joint index -> position) where the real hand is not yet:
         to check a motion with the shape the hand will have then (e.g. an approach after a preshape)."""
-        hand = set(self._hand_joints)
+        hand = set(self._robot_hand_joints)
         joints = [j for j in joint_q if j in hand]
         if joints:
-            p.resetJointStatesMultiDof(self.twin_id, joints, [[float(joint_q[j])] for j in joints],
-                                       physicsClientId=self.client)
+            p.resetJointStatesMultiDof(self.twin_id, [self._twin_joint_of[j] for j in joints],
+                                       [[float(joint_q[j])] for j in joints], physicsClientId=self.client)
 
     def attach_sphere(self, radius_m: float, tcp_offset_m: Sequence[float] = (0.0, 0.0, 0.0)) -> None:
         """Carry a sphere (the fruit held in the hand) at ``tcp_offset_m`` in the TCP frame in every check.
@@ -320,9 +451,18 @@ class CollisionChecker:
             p.removeBody(self._attached_id, physicsClientId=self.client)
         self._attached_id = None
 
+    def _tcp(self, compute_kinematics: bool = False) -> tuple[Sequence[float], Sequence[float]]:
+        """The twin's TCP pose in the world (position, xyzw) where it stands now: the pose of the link that
+        carries the TCP, times the TCP's fixed offset on it. ``compute_kinematics``: run the forward
+        kinematics first (needed after :meth:`set_twin_q` alone; a check's joint reset has run them)."""
+        state = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=compute_kinematics,
+                               physicsClientId=self.client)
+        if self._tcp_offset is None:
+            return state[4], state[5]
+        return p.multiplyTransforms(state[4], state[5], *self._tcp_offset, physicsClientId=self.client)
+
     def _place_attached(self) -> None:
-        pos, orn = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
-                                  physicsClientId=self.client)[4:6]
+        pos, orn = self._tcp(compute_kinematics=True)
         world, _ = p.multiplyTransforms(pos, orn, self._attached_offset.tolist(), (0, 0, 0, 1),
                                         physicsClientId=self.client)
         p.resetBasePositionAndOrientation(self._attached_id, world, (0, 0, 0, 1), physicsClientId=self.client)
@@ -377,7 +517,7 @@ class CollisionChecker:
         if self.obstacle_body_ids is not None and body not in self.obstacle_body_ids:
             return False
         if self.target is not None and body == self.target.body_id:
-            tcp = np.array(p.getLinkState(self.twin_id, self._tcp_link, physicsClientId=self.client)[4])
+            tcp = np.array(self._tcp()[0])
             return bool(np.linalg.norm(tcp - np.asarray(self.target.position_m)) > self.target.radius_m)
         return True
 
@@ -458,18 +598,33 @@ class CollisionChecker:
         """World TCP position (m) and quaternion (xyzw) at arm configuration ``q``."""
         with self.session():
             self.set_twin_q(q)
-            state = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
+            pos, orn = self._tcp(compute_kinematics=True)
+        return np.array(pos), np.array(orn)
+
+    def link_pose(self, link_name: str, q: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """World pose (position m, xyzw) of the URDF link ``link_name`` at arm configuration ``q``, whether
+        the twin carries it as a link of its own or merged into another."""
+        offset = self._offset_on_twin_link(link_name)
+        with self.session():
+            self.set_twin_q(q)
+            state = p.getLinkState(self.twin_id, self._twin_link_of[link_name], computeForwardKinematics=True,
                                    physicsClientId=self.client)
-        return np.array(state[4]), np.array(state[5])
+        pos, orn = state[4], state[5]
+        if offset is not None:
+            pos, orn = p.multiplyTransforms(pos, orn, *offset, physicsClientId=self.client)
+        return np.array(pos), np.array(orn)
 
     def local_ik(self, target_position_m: np.ndarray, target_quat_xyzw: np.ndarray,
                  seed_q: np.ndarray) -> np.ndarray:
         """pybullet's damped-least-squares IK on the twin, started from ``seed_q`` (arm joints only move)."""
         with self.session():
             self.set_twin_q(seed_q)
+            pos, orn = [float(v) for v in target_position_m], [float(v) for v in target_quat_xyzw]
+            if self._tcp_offset is not None:  # IK for the link carrying the TCP: the target times the inverse offset
+                pos, orn = p.multiplyTransforms(pos, orn, *p.invertTransform(*self._tcp_offset),
+                                                physicsClientId=self.client)
             full = p.calculateInverseKinematics(
-                self.twin_id, self._tcp_link, [float(v) for v in target_position_m],
-                [float(v) for v in target_quat_xyzw], maxNumIterations=200, residualThreshold=1e-6,
+                self.twin_id, self._tcp_link, pos, orn, maxNumIterations=200, residualThreshold=1e-6,
                 physicsClientId=self.client,
             )
         return np.clip(np.array([full[k] for k in self._arm_dof_slots]), self.lower, self.upper)
@@ -535,8 +690,8 @@ class CollisionChecker:
         arms = np.ones(self._dof)
         held_centre = None
         if self._attached_id is not None:  # the held fruit moves with the hand: its points count too
-            tcp = p.getLinkState(self.twin_id, self._tcp_link, physicsClientId=self.client)
-            held_centre = np.array(p.multiplyTransforms(tcp[4], tcp[5], self._attached_offset.tolist(), (0, 0, 0, 1),
+            tcp = self._tcp()
+            held_centre = np.array(p.multiplyTransforms(tcp[0], tcp[1], self._attached_offset.tolist(), (0, 0, 0, 1),
                                                         physicsClientId=self.client)[0])
         for k in range(self._dof):
             if not self._revolute[k]:
@@ -611,8 +766,7 @@ class CollisionChecker:
         """
         q = np.asarray(q, dtype=float)
         if self._twin_at is not None and q.tolist() == self._twin_at:  # the twin still stands at q
-            return np.array(p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=True,
-                                           physicsClientId=self.client)[4])
+            return np.array(self._tcp(compute_kinematics=True)[0])
         return self.tcp_pose(q)[0]
 
     def default_motion_step_m(self) -> float:

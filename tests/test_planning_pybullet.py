@@ -104,8 +104,89 @@ def test_srdf_pairs_ignored_and_self_collision_seen(world):
     assert not checker.is_valid(folded)
     assert any(other not in (ground,) for _, other in checker.contacts(folded))
     names = {frozenset((checker._link_names[a], checker._link_names[b])) for a, b in map(tuple, checker._ignored_self)}
-    assert disabled_collision_pairs(robot.spec.srdf_path) <= names | {
-        pair for pair in disabled_collision_pairs(robot.spec.srdf_path) if not pair <= set(checker._link_index)}
+    alone = {name for name, carried in checker.merged_links.items() if len(carried) == 1}
+    assert {pair for pair in disabled_collision_pairs(robot.spec.srdf_path) if pair <= alone} <= names
+    checker.close()
+
+
+def _never_touch(robot, client, a: str, b: str, joints: list[int], points: int) -> None:
+    """URDF links ``a`` and ``b`` of the simulated robot stay apart on a grid over ``joints``' ranges."""
+    import itertools
+
+    grids = [np.linspace(robot.joint_infos[j].jointLowerLimit, robot.joint_infos[j].jointUpperLimit, points)
+             for j in joints]
+    for values in itertools.product(*grids):
+        for j, value in zip(joints, values, strict=True):
+            p.resetJointState(robot.body_id, j, value, physicsClientId=client)
+        close = p.getClosestPoints(robot.body_id, robot.body_id, 0.0, robot.link_index(a), robot.link_index(b),
+                                   physicsClientId=client)
+        assert not [c for c in close if c[8] < 0.0], (a, b, values)
+    for j in joints:
+        p.resetJointState(robot.body_id, j, 0.0, physicsClientId=client)
+
+
+def test_merged_twin_keeps_the_urdf_collision_rules(world):
+    """The twin merges fixed links (29 links -> 18). Where a twin pair carries URDF pairs with different
+    rules, nothing is lost: a pair it ignores (always a parent and child: pybullet excludes those) never
+    lets two URDF links the rules check touch, over the joint between them; a pair it checks carries only
+    ignored URDF pairs the SRDF judges 'Never', and they never touch either, over the joints between them.
+    (This found the SRDF's 'Never' for wrist 1 / palm false: the palm reaches wrist 1 with wrist 2 folded.)"""
+    import xml.etree.ElementTree as ET
+
+    client, robot, ground, *_ = world
+    checker = _checker(client, robot, [ground])
+    assert len(checker._link_names) == 1 + 18 and sum(map(len, checker.merged_links.values())) == 1 + 29  # base + links
+    assert checker.merged_links["lift_carriage"] == ("lift_carriage", "bin_1", "bin_2", "bin_3", "bin_4",
+                                                     "arm_base_link")
+    srdf = robot.spec.srdf_path
+    never = {frozenset((e.attrib["link1"], e.attrib["link2"]))
+             for e in ET.parse(srdf).getroot().iter("disable_collisions") if e.attrib["reason"] == "Never"}
+    disabled = disabled_collision_pairs(srdf)
+    geometry = {name for names in checker.merged_links.values() for name in names
+                if p.getCollisionShapeData(robot.body_id, robot.link_index(name), physicsClientId=client)}
+    parent = {i.jointIndex: i.parentIndex for i in robot.joint_infos}
+    arm = set(robot.arm_joint_indices)
+
+    def up(name: str) -> list[int]:  # the link and its ancestors, by index
+        chain = [robot.link_index(name)]
+        while chain[-1] != -1:
+            chain.append(parent[chain[-1]])
+        return chain
+
+    def joints_between(a: str, b: str) -> list[int]:
+        ua, ub = up(a), up(b)
+        return sorted(j for j in set(ua) ^ set(ub) if j != -1 and robot.joint_infos[j].jointType != p.JOINT_FIXED)
+
+    def ignored_in_urdf(a: str, b: str) -> bool:
+        ia, ib = robot.link_index(a), robot.link_index(b)
+        rigid = [next(link for link in up(x) if link == -1 or link in arm) for x in (a, b)]
+        return frozenset((a, b)) in disabled or rigid[0] == rigid[1] or parent.get(ia) == ib or parent.get(ib) == ia
+
+    lost = kept_never = 0
+    links = list(checker._link_names)
+    for i, ta in enumerate(links):
+        for tb in links[i + 1:]:
+            pairs = [(a, b) for a in checker.merged_links[checker._link_names[ta]]
+                     for b in checker.merged_links[checker._link_names[tb]] if a in geometry and b in geometry]
+            if frozenset((ta, tb)) in checker._ignored_self:
+                checked = [pr for pr in pairs if not ignored_in_urdf(*pr)]
+                if checked:
+                    assert checker._parents.get(ta) == tb or checker._parents.get(tb) == ta, (ta, tb)
+                for a, b in checked:
+                    joints = joints_between(a, b)
+                    assert len(joints) == 1, (a, b)
+                    _never_touch(robot, client, a, b, joints, 401)
+                    lost += 1
+            else:
+                for a, b in (pr for pr in pairs if ignored_in_urdf(*pr)):
+                    assert frozenset((a, b)) in never, (a, b)
+                    joints = joints_between(a, b)
+                    _never_touch(robot, client, a, b, joints, 401 if len(joints) == 1 else 61)
+                    kept_never += 1
+    # base and mast / bins and arm base over the lift; bins / shoulder over the pan; and checked alongside:
+    # mast / shoulder over lift and pan, wrist 1 / wrist 3 over wrists 2 and 3
+    assert lost == 13 and kept_never == 2, (lost, kept_never)
+    robot.set_arm_q(robot.spec.keyframes["ready"])
     checker.close()
 
 
@@ -136,13 +217,15 @@ def test_target_allowance_and_attached_sphere(world):
 def test_sync_hand_copies_the_hand_shape(world):
     client, robot, ground, *_ = world
     checker = _checker(client, robot, [ground])
-    joint = checker._hand_joints[0]
+    joint, twin_joint = checker._robot_hand_joints[0], checker._hand_joints[0]
+    assert p.getJointInfo(robot.body_id, joint, physicsClientId=client)[1] == \
+        p.getJointInfo(checker.twin_id, twin_joint, physicsClientId=client)[1]  # the same joint, by name
     lo, hi = p.getJointInfo(robot.body_id, joint, physicsClientId=client)[8:10]
     target = 0.5 * (lo + hi) if hi > lo else 0.3
     p.resetJointState(robot.body_id, joint, target, physicsClientId=client)
-    assert p.getJointState(checker.twin_id, joint, physicsClientId=client)[0] != pytest.approx(target)
+    assert p.getJointState(checker.twin_id, twin_joint, physicsClientId=client)[0] != pytest.approx(target)
     checker.sync_hand()
-    assert p.getJointState(checker.twin_id, joint, physicsClientId=client)[0] == pytest.approx(target)
+    assert p.getJointState(checker.twin_id, twin_joint, physicsClientId=client)[0] == pytest.approx(target)
     checker.close()
 
 

@@ -115,6 +115,30 @@ def test_the_cheap_contact_range_gives_the_same_verdicts(apple):
     assert np.array_equal(verdicts[0], verdicts[1])
 
 
+def test_the_merged_twin_judges_like_the_urdfs_links(apple):
+    """The twin with its fixed links merged (the default) and the URDF's 29 links as they are give the
+    same verdict on every state, near "ready" and far from it (self-collision and obstacles), the same
+    TCP and the same lever arms."""
+    client, scene, pairs, obstacles = apple
+    rng = np.random.default_rng(17)
+    with PlanningWorld.from_scene(scene) as merged, PlanningWorld.from_scene(scene, merge_fixed_links=False) as plain:
+        fast = CollisionChecker(client, scene.robot, obstacles, pairs, world=merged)
+        slow = CollisionChecker(client, scene.robot, obstacles, pairs, world=plain)
+        assert len(fast._link_names) < len(slow._link_names)
+        ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
+        states = np.vstack([np.clip(ready + rng.normal(0.0, spread, size=(1000, 7)), fast.lower, fast.upper)
+                            for spread in (0.3, 0.8, 2.0)])
+        verdicts = np.array([[fast.is_valid(q), slow.is_valid(q)] for q in states])
+        assert 0.1 < verdicts[:, 1].mean() < 0.9  # both kinds
+        assert np.array_equal(verdicts[:, 0], verdicts[:, 1]), np.flatnonzero(verdicts[:, 0] != verdicts[:, 1])
+        for q in states[:50]:
+            (pa, qa), (pb, qb) = fast.tcp_pose(q), slow.tcp_pose(q)
+            assert np.linalg.norm(pa - pb) < 1e-6 and abs(abs(float(qa @ qb)) - 1.0) < 1e-6  # pybullet: float32 poses
+        assert np.allclose(fast.lever_arms_m(), slow.lever_arms_m(), atol=1e-9)
+        fast.close()
+        slow.close()
+
+
 def test_valid_states_keep_the_clearance(apple):
     """With obstacles inflated by 2 cm, a valid state's moving links are >= 2 cm from the exact copies."""
     client, scene, pairs, obstacles = apple
@@ -149,8 +173,7 @@ def test_fruit_follow_the_simulation_and_keep_their_ids(apple):
         probe = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
         ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
         assert probe.is_valid(ready)
-        palm = np.array(p.getLinkState(world.twin_id, probe._link_index["palm"], computeForwardKinematics=True,
-                                       physicsClientId=world.client)[4])
+        palm, _ = probe.link_pose("palm", ready)
         tcp, _ = probe.tcp_pose(ready)
         try:
             # the fruit swings onto the palm: a fresh checker sees it there
@@ -301,9 +324,9 @@ def test_state_lever_arms_bound_the_real_travel(apple):
             previous = None
             for t in np.linspace(0.0, 1.0, 60):
                 checker.set_twin_q(a + t * (b - a))
-                states = p.getLinkStates(checker.twin_id, links + [checker._tcp_link], computeForwardKinematics=True,
+                states = p.getLinkStates(checker.twin_id, links, computeForwardKinematics=True,
                                          physicsClientId=world.client)
-                points = np.array([s[4] for s in states])
+                points = np.array([s[4] for s in states] + [checker.tcp_position_m(a + t * (b - a))])
                 if previous is not None:
                     travel += np.linalg.norm(points - previous, axis=1)
                 previous = points

@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 import pybullet as p
 
-from planning.pybullet_checker import GROUP_OBSTACLE, MASK_OBSTACLE
+from planning.pybullet_checker import GROUP_OBSTACLE, MASK_OBSTACLE, base_link_frame, load_twin
 from workcell.orchard import LEAVES_PER_BODY, MAX_COMPOUND_CHILDREN, quat_z_to, spatial_groups
 
 log = logging.getLogger(__name__)
@@ -103,8 +103,11 @@ class PlanningWorld:
 
     @classmethod
     def from_scene(cls, scene: Any, clearance_m: float = DEFAULT_CLEARANCE_M,
-                   distance_range_m: float = DEFAULT_DISTANCE_RANGE_M) -> PlanningWorld:
-        """Copy ``scene``'s obstacles (inflated by ``clearance_m``) and its robot into a new DIRECT client."""
+                   distance_range_m: float = DEFAULT_DISTANCE_RANGE_M, *, merge_fixed_links: bool = True) -> PlanningWorld:
+        """Copy ``scene``'s obstacles (inflated by ``clearance_m``) and its robot into a new DIRECT client.
+
+        ``merge_fixed_links``: the twin with its fixed links merged (:func:`planning.pybullet_checker.load_twin`,
+        the fast default); False loads the URDF's 29 links as they are (the same verdicts, for comparison)."""
         from workcell.bins import Bin
 
         if not (np.isfinite(clearance_m) and clearance_m >= 0.0):
@@ -115,10 +118,8 @@ class PlanningWorld:
             p.setPhysicsEngineParameter(contactBreakingThreshold=distance_range_m, physicsClientId=client)
             sim_body_of: dict[int, int] = {}
             robot = scene.robot
-            pos, orn = p.getBasePositionAndOrientation(robot.body_id, physicsClientId=scene.client)
-            twin = p.loadURDF(str(robot.spec.urdf_path), basePosition=pos, baseOrientation=orn, useFixedBase=True,
-                              flags=p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT,
-                              physicsClientId=client)
+            pos, orn = base_link_frame(scene.client, robot.body_id)
+            twin = load_twin(client, robot.spec.urdf_path, pos, orn, merge_fixed_links=merge_fixed_links)
 
             plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
             sim_body_of[cls._static(client, plane, (0.0, 0.0, clearance_m))] = scene.ground_id
