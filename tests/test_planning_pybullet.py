@@ -284,3 +284,17 @@ def test_executed_tcp_tracks_the_planned_path_within_1_cm(world):
     track = follow(robot, sim, traj)
     assert track.completed
     assert track.max_tcp_error_m < 0.01, track
+
+
+def test_loading_the_twin_prints_nothing(world, capfd):
+    """pybullet reports every fixed-link merge on the C-level standard output, which may carry a JSON
+    document (``--json -``): the loader keeps it off."""
+    import ctypes
+
+    client, robot, ground, *_ = world
+    capfd.readouterr()
+    checker = _checker(client, robot, [ground])
+    checker.close()
+    ctypes.CDLL(None).fflush(None)  # what C's stdio still buffers
+    out, _ = capfd.readouterr()
+    assert "merge" not in out and "processing" not in out, out[:200]
