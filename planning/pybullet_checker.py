@@ -21,8 +21,8 @@ is a real clearance (Bullet reports penetrations only, so ``margin_m`` in the si
 nothing). Body ids stay the simulated ones in this class's interface; the world maps them.
 
 The twin is loaded with its fixed links merged into their parents (:func:`load_twin`): 18 links instead
-of the URDF's 29, which makes a check about a third cheaper (pybullet's joint reset and collision pass
-scale with the links). The interface keeps the URDF's names and the simulated robot's joint indices;
+of the URDF's 29, which makes a check cheaper (pybullet's joint reset and collision pass scale with the
+links; the reach benchmark's medians fell 13-19 %). The interface keeps the URDF's names and the simulated robot's joint indices;
 the TCP is a fixed offset on the link it was merged into, and the self-collision rules are carried over
 pair by pair (:meth:`CollisionChecker._ignored_self_pairs`).
 """
@@ -83,8 +83,8 @@ def load_twin(client: int, urdf_path: Any, base_position_m: Sequence[float], bas
     ``merge_fixed_links`` (the default) folds every link on a fixed joint into its parent
     (``URDF_MERGE_FIXED_LINKS``: the rack bins and the arm base into the lift carriage, the flange, palm,
     TCP, wrist camera and thumb base into the last wrist link; 29 links become 18). The collision
-    geometry is the same; a check costs ~35 % less (measured: joint reset + collision pass + contact
-    read ~75 -> ~49 us). pybullet reports the merge on the C-level standard output, which is sent to
+    geometry is the same; a check costs 5-10 % less on random states and the reach benchmark's medians
+    fell 13-19 % (docs/planning.md). pybullet reports the merge on the C-level standard output, which is sent to
     /dev/null while loading (standard output may carry a JSON document).
     """
     flags = TWIN_FLAGS | (p.URDF_MERGE_FIXED_LINKS if merge_fixed_links else 0)
@@ -111,6 +111,13 @@ def base_link_frame(client: int, body: int) -> tuple[Sequence[float], Sequence[f
     com_pos, com_orn = p.getBasePositionAndOrientation(body, physicsClientId=client)
     local_pos, local_orn = p.getDynamicsInfo(body, -1, physicsClientId=client)[3:5]
     return p.multiplyTransforms(com_pos, com_orn, *p.invertTransform(local_pos, local_orn), physicsClientId=client)
+
+
+def _link_frame(client: int, body: int, link: int, compute_kinematics: bool = True) -> tuple[Sequence[float], Sequence[float]]:
+    """World pose of a link's URDF frame (-1: the base's, see :func:`base_link_frame`)."""
+    if link == -1:
+        return base_link_frame(client, body)
+    return p.getLinkState(body, link, computeForwardKinematics=compute_kinematics, physicsClientId=client)[4:6]
 
 
 @dataclass(frozen=True)
@@ -280,6 +287,7 @@ class CollisionChecker:
         self._tcp_link = self._twin_link_of[tcp_link]
         self._robot_tree = robot_tree
         self._tcp_offset = self._offset_on_twin_link(tcp_link)
+        self._twin_tree = twin
         self._parents = dict(twin.parents)
         self._ignored_self = self._ignored_self_pairs(disabled_pairs, robot_tree, set(robot_arm_joints))
 
@@ -369,15 +377,17 @@ class CollisionChecker:
         if carrier == link_name:
             return None
         index = {name: link for link, name in self._robot_tree.link_names.items()}
+        inv_pos, inv_orn = p.invertTransform(*_link_frame(self.sim_client, self._robot_id, index[carrier]))
+        return p.multiplyTransforms(inv_pos, inv_orn, *_link_frame(self.sim_client, self._robot_id, index[link_name]))
 
-        def frame(name: str) -> tuple:
-            if index[name] == -1:
-                return p.getBasePositionAndOrientation(self._robot_id, physicsClientId=self.sim_client)
-            return p.getLinkState(self._robot_id, index[name], computeForwardKinematics=True,
-                                  physicsClientId=self.sim_client)[4:6]
-
-        inv_pos, inv_orn = p.invertTransform(*frame(carrier))
-        return p.multiplyTransforms(inv_pos, inv_orn, *frame(link_name))
+    def _carried_pose(self, twin_link: int, offset: tuple[tuple, tuple] | None,
+                      compute_kinematics: bool) -> tuple[Sequence[float], Sequence[float]]:
+        """World pose of a URDF link the twin carries on ``twin_link`` at ``offset`` (None: the link itself)
+        where the twin stands now."""
+        pos, orn = _link_frame(self.client, self.twin_id, twin_link, compute_kinematics)
+        if offset is None:
+            return pos, orn
+        return p.multiplyTransforms(pos, orn, *offset, physicsClientId=self.client)
 
     def _is_downstream(self, link: int, joint: int) -> bool:
         """True when ``joint`` (a child link's index) is ``link`` or one of its ancestors."""
@@ -389,10 +399,7 @@ class CollisionChecker:
 
     def _rigid_root(self, link: int) -> int:
         """The nearest arm joint at or above ``link`` (-1: the base): links with the same root never move apart."""
-        arm = set(self._arm_joints)
-        while link != -1 and link not in arm:
-            link = self._parents[link]
-        return link
+        return self._twin_tree.root(link, set(self._arm_joints))
 
     # --- keeping the twin like the robot ------------------------------------------------------------------
 
@@ -455,11 +462,7 @@ class CollisionChecker:
         """The twin's TCP pose in the world (position, xyzw) where it stands now: the pose of the link that
         carries the TCP, times the TCP's fixed offset on it. ``compute_kinematics``: run the forward
         kinematics first (needed after :meth:`set_twin_q` alone; a check's joint reset has run them)."""
-        state = p.getLinkState(self.twin_id, self._tcp_link, computeForwardKinematics=compute_kinematics,
-                               physicsClientId=self.client)
-        if self._tcp_offset is None:
-            return state[4], state[5]
-        return p.multiplyTransforms(state[4], state[5], *self._tcp_offset, physicsClientId=self.client)
+        return self._carried_pose(self._tcp_link, self._tcp_offset, compute_kinematics)
 
     def _place_attached(self) -> None:
         pos, orn = self._tcp(compute_kinematics=True)
@@ -607,11 +610,7 @@ class CollisionChecker:
         offset = self._offset_on_twin_link(link_name)
         with self.session():
             self.set_twin_q(q)
-            state = p.getLinkState(self.twin_id, self._twin_link_of[link_name], computeForwardKinematics=True,
-                                   physicsClientId=self.client)
-        pos, orn = state[4], state[5]
-        if offset is not None:
-            pos, orn = p.multiplyTransforms(pos, orn, *offset, physicsClientId=self.client)
+            pos, orn = self._carried_pose(self._twin_link_of[link_name], offset, compute_kinematics=True)
         return np.array(pos), np.array(orn)
 
     def local_ik(self, target_position_m: np.ndarray, target_quat_xyzw: np.ndarray,

@@ -298,3 +298,27 @@ def test_loading_the_twin_prints_nothing(world, capfd):
     ctypes.CDLL(None).fflush(None)  # what C's stdio still buffers
     out, _ = capfd.readouterr()
     assert "merge" not in out and "processing" not in out, out[:200]
+
+
+def test_link_pose_of_every_urdf_link_merged_or_not(world):
+    """``link_pose`` gives every URDF link's frame where the simulated robot has it, whether the twin
+    carries the link as its own, merged into wrist 3 (palm, TCP, camera) or into the base (the mast)."""
+    client, robot, ground, _, ready, *_ = world
+    checker = _checker(client, robot, [ground])
+    rng = np.random.default_rng(4)
+    for q in (ready, np.clip(ready + rng.normal(0.0, 0.5, 7), checker.lower, checker.upper)):
+        robot.set_arm_q(q)
+        for name in (name for names in checker.merged_links.values() for name in names):
+            link = robot.link_index(name)
+            if link == -1:
+                com_pos, com_orn = p.getBasePositionAndOrientation(robot.body_id, physicsClientId=client)
+                local = p.getDynamicsInfo(robot.body_id, -1, physicsClientId=client)[3:5]
+                want_pos, want_orn = p.multiplyTransforms(com_pos, com_orn, *p.invertTransform(*local))
+            else:
+                want_pos, want_orn = p.getLinkState(robot.body_id, link, computeForwardKinematics=True,
+                                                    physicsClientId=client)[4:6]
+            pos, orn = checker.link_pose(name, q)
+            assert np.linalg.norm(pos - np.array(want_pos)) < 1e-6, name
+            assert abs(abs(float(orn @ np.array(want_orn))) - 1.0) < 1e-6, name
+    robot.set_arm_q(ready)
+    checker.close()
