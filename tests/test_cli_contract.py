@@ -24,3 +24,27 @@ def test_bad_arguments_one_line_exit_2(args):
     assert len(lines) == 1, proc.stderr
     assert "Traceback" not in proc.stderr
     assert proc.stdout == ""
+
+
+def test_unwritable_outputs_are_refused_before_any_work(tmp_path):
+    """An output path that cannot be written (under a file, or a folder where a file goes, or a file
+    where the report's folder goes) is one line and exit code 2 at once, not a traceback after the run."""
+    a_file = tmp_path / "taken"
+    a_file.write_text("x")
+    cases = [
+        ("plan-bench", "apple", "--queries", "1", "--log", str(a_file / "reach.log")),
+        ("plan-bench", "apple", "--queries", "1", "--json", str(tmp_path)),
+        ("run", "apple", "--json", str(a_file / "deeper" / "run.json")),
+        ("run", "apple", "--video", str(a_file / "run.mp4")),
+        ("scene", "apple", "--image", str(tmp_path)),
+        ("bench", "apple", "--report", str(a_file)),
+        ("bench", "apple", "--db", str(a_file / "b.sqlite")),
+        ("strategy", "train", "--model", str(a_file / "m.json")),
+    ]
+    for args in cases:
+        proc = run_cli(*args)
+        assert proc.returncode == 2, (args, proc.stderr)
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert len(lines) == 1 and "Traceback" not in proc.stderr, (args, proc.stderr)
+        assert proc.stdout == ""
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]  # nothing half-written

@@ -76,6 +76,40 @@ def seed_int(text: str) -> int:
     return value
 
 
+def _writable_place(text: str, *, directory: bool) -> str:
+    """An output path the command will be able to write: checked before any work starts, so a typo
+    costs one line and exit code 2, not a traceback after a long run. The path may not exist yet
+    (missing folders are created); the nearest folder that exists must be writable."""
+    if not text:
+        raise argparse.ArgumentTypeError("an empty path")
+    path = os.path.abspath(text)
+    if os.path.isdir(path) and not directory:
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder, not a file")
+    if os.path.exists(path) and not os.path.isdir(path) and directory:
+        raise argparse.ArgumentTypeError(f"{text!r} is a file, not a folder")
+    parent = path if directory else os.path.dirname(path)
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise argparse.ArgumentTypeError(f"{text!r}: {parent} is a file, not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f"{text!r}: {parent} is not writable")
+    return text
+
+
+def output_file(text: str) -> str:
+    return _writable_place(text, directory=False)
+
+
+def output_json(text: str) -> str:
+    """``--json``: an output file, or ``-`` for standard output."""
+    return text if text == "-" else output_file(text)
+
+
+def output_dir(text: str) -> str:
+    return _writable_place(text, directory=True)
+
+
 def sizes_m(text: str) -> tuple[float, ...]:
     """``M[,M,M]``: one to three positive finite sizes in metres."""
     parts = [p for p in text.split(",")]
@@ -110,14 +144,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
 
     def json_opt(p: argparse.ArgumentParser) -> None:
-        p.add_argument("--json", metavar="PATH", help="write one JSON document here ('-' for stdout)")
+        p.add_argument("--json", type=output_json, metavar="PATH", help="write one JSON document here ('-' for stdout)")
 
     p = sub.add_parser("run", help="run pick-and-place episodes on a scenario")
     p.add_argument("scenario", metavar="SCENARIO", help="'apple', 'citrus' or a scenario TOML file")
     p.add_argument("--episodes", type=positive_int, default=1)
     p.add_argument("--seed", type=seed_int, default=0)
     json_opt(p)
-    p.add_argument("--video", metavar="PATH", help="write an MP4 of the arm at work")
+    p.add_argument("--video", type=output_file, metavar="PATH", help="write an MP4 of the arm at work")
     p.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
 
     p = sub.add_parser("bench", help="throughput benchmark over many seeded episodes")
@@ -127,21 +161,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=positive_int, default=1)
     p.add_argument("--backend", choices=("process", "dask"), default="process")
     p.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler address (default: a LocalCluster)")
-    p.add_argument("--db", metavar="PATH", help="SQLite results database (resumable)")
-    p.add_argument("--report", metavar="DIR", help="write a Markdown report with plots here")
+    p.add_argument("--db", type=output_file, metavar="PATH", help="SQLite results database (resumable)")
+    p.add_argument("--report", type=output_dir, metavar="DIR", help="write a Markdown report with plots here")
     json_opt(p)
 
     p = sub.add_parser("scene", help="build a scenario's scene and report its ground truth")
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--seed", type=seed_int, default=0)
     json_opt(p)
-    p.add_argument("--image", metavar="PATH", help="write an overview picture (PNG)")
+    p.add_argument("--image", type=output_file, metavar="PATH", help="write an overview picture (PNG)")
 
     p = sub.add_parser("perceive", help="detect and measure fruit from the platform camera")
     p.add_argument("scenario", metavar="SCENARIO")
     p.add_argument("--seed", type=seed_int, default=0)
     json_opt(p)
-    p.add_argument("--image", metavar="PATH", help="write the annotated camera picture (PNG)")
+    p.add_argument("--image", type=output_file, metavar="PATH", help="write the annotated camera picture (PNG)")
 
     p = sub.add_parser("grasp", help="the grasp lab: one configuration on one object")
     p.add_argument("--configuration", type=configuration, required=True, metavar="1-6")
@@ -153,7 +187,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="pull along the approach axis for 1 s after gravity")
     p.add_argument("--force", type=positive_float, default=None, metavar="N",
                    help="grip force per finger (default: the hand's nominal force)")
-    p.add_argument("--image", metavar="PATH", help="write a picture of the grasp (PNG)")
+    p.add_argument("--image", type=output_file, metavar="PATH", help="write a picture of the grasp (PNG)")
     json_opt(p)
 
     p = sub.add_parser("grasp-table", help="try all six configurations on every species and grade")
@@ -167,7 +201,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--planners", type=_planner_list, default=["RRTConnect"], metavar="NAME,...")
     p.add_argument("--time-limit", type=positive_float, default=1.0, metavar="S")
     p.add_argument("--seed", type=seed_int, default=0)
-    p.add_argument("--log", metavar="PATH", help="write OMPL's benchmark log format")
+    p.add_argument("--log", type=output_file, metavar="PATH", help="write OMPL's benchmark log format")
     json_opt(p)
 
     p = sub.add_parser("strategy", help="the grasp-strategy model (rough sets and neural networks)")
@@ -177,14 +211,14 @@ def build_parser() -> argparse.ArgumentParser:
     json_opt(q)
     q = ssub.add_parser("train", help="train BP, RBF and PNN on a decision table")
     q.add_argument("--table", metavar="CSV", help="default: the paper's Table 1")
-    q.add_argument("--model", metavar="PATH", help="where to save the model (JSON)")
+    q.add_argument("--model", type=output_file, metavar="PATH", help="where to save the model (JSON)")
     q.add_argument("--seed", type=seed_int, default=0, help="seeds c-means and BP initialisation (default 0)")
     q.add_argument("--a1-order", choices=("table", "paper-text"), default="table",  # strategy.a1_order.A1_ORDERS
                    help="a1 numbering: table = 0 compact/1 flat/2 slender (default), paper-text = 0 slender/1 medium/2 flat")
     q = ssub.add_parser("evaluate", help="score the networks on an examination table")
     q.add_argument("--table", required=True, metavar="CSV")
     q.add_argument("--model", metavar="PATH")
-    q.add_argument("--plot", metavar="PNG")
+    q.add_argument("--plot", type=output_file, metavar="PNG")
     json_opt(q)
 
     p = sub.add_parser("urdf", help="the robot description")
