@@ -63,7 +63,9 @@ def _segments(path_q: np.ndarray, vmax: np.ndarray, amax: np.ndarray, accel_shar
         if length < _MIN_SEGMENT:
             continue
         u = delta / length
-        moving = np.abs(u) > 0
+        # A component below 1e-12 never sets the cap (the largest |u| is >= 1/sqrt(dof)); leaving it
+        # out avoids an overflow to inf on denormal components.
+        moving = np.abs(u) > 1e-12
         speed_cap = float(np.min(vmax[moving] / np.abs(u[moving])))
         accel = float(np.min(accel_share * amax[moving] / np.abs(u[moving])))
         segments.append(_Segment(a, u, length, speed_cap, accel))

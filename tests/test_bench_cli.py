@@ -70,7 +70,8 @@ def test_sigkill_midway_then_restart_finishes_every_seed_exactly_once(tmp_path):
     document = json.loads(out.read_text())
     assert [e["seed"] for e in document["episodes"]] == list(range(EPISODES))
     assert document["episodes_resumed"] == len(before)
-    assert document["workers"] == 2 and document["backend"] == "process"
+    # the restart starts no more workers than it has seeds to run: 2, or 1 when the kill came after 2 of 3
+    assert document["workers"] == min(2, EPISODES - len(before)) and document["backend"] == "process"
     assert document["episodes_per_hour"] > 0
     for key in ("fruits", "picked", "success_rate", "cycle_time_s_median", "wall_time_s_per_pick_median",
                 "realtime_factor"):
