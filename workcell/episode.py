@@ -12,7 +12,6 @@ only to score each fruit's outcome.
 from __future__ import annotations
 
 import logging
-import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -40,27 +39,18 @@ from workcell.pick import (
     Mover,
     StageClock,
     candidate_approaches,
-    wrist_reading_n,
 )
 from workcell.planning_world import PlanningWorld
 from workcell.scenario import Scenario, load_scenario
 from workcell.scene import Scene, build
 from workcell.sim import connect
+from workcell.weighing import fused_diameter_m, is_free_load, weighed_kg
 
 log = logging.getLogger(__name__)
 
-GRAVITY_M_S2 = 9.81
 PLANNING_CLEARANCE_M = 0.005
 """Obstacles in the planning world are inflated this much: every planned state keeps the robot 5 mm
 clear of wood, bins and hanging fruit (1 cm made some pre-grasp poses near spurs unreachable)."""
-VISION_DIAMETER_SIGMA_M = 0.0005
-WEIGHING_SIGMA_KG = 0.03
-DENSITY_RELATIVE_SIGMA = 0.04
-PLAUSIBLE_SHARE = (0.3, 3.0)
-"""A free fruit's wrist reading lies within these shares of its estimated weight; outside (twice, after a
-settle), the grade comes from vision alone. Not a test of "no fruit in the hand": free fruit held by
-the fingers read as little as 8 g of 106 g and as much as -2.1 kg (a finger against wood), and opening
-the hand on such a reading dropped 5 free apples in 14 seeds."""
 RELEASE_S = 0.25
 """Time the fingers get to open over a bin."""
 RELEASE_WAIT_S = 0.4
@@ -199,8 +189,6 @@ class Episode:
         self.planning_world = PlanningWorld.from_scene(self.scene, clearance_m=PLANNING_CLEARANCE_M)
         self.mover = Mover(self.robot, self.sim, self._obstacles, self.scenario.planner, self.rng, self.clock,
                            world=self.planning_world)
-        self.ft_joint = self.robot.joint_index("palm_joint")
-        p.enableJointForceTorqueSensor(self.robot.body_id, self.ft_joint, True, physicsClientId=self.client)
         self.records: dict[str, FruitRecord] = {}
         self.handled_centres: list[np.ndarray] = []
         self._survey_cache: list[Percept] | None = None
@@ -535,7 +523,7 @@ class Episode:
         fruit_body = self._body_near(centre)  # the body at the point the hand goes to (what the pads will feel)
         self._mark(target, "reach")
         self.hand.preshape(configuration, self.sim)  # the arm holds still meanwhile: the tare is at rest
-        tare = wrist_reading_n(self.robot, self.ft_joint)  # empty hand at rest: the force sensor's zero
+        tare = self.hand.external_force_n()  # the hand at rest before it touches the fruit: the sensor's zero
         grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
         allowance = self._target_allowance(fruit_body, centre, radius)
         checker = self.mover.checker(allowed=self._neighbours_of(centre), target=allowance)
@@ -575,29 +563,24 @@ class Episode:
             path = path.copy()
             path[:, 6] += np.linspace(0.0, TWIST_RAD, len(path))
         self.mover.execute(path, velocity_scale=DETACH_SPEED_SCALE)
-        self._settle(WEIGH_SETTLE_S)
+        load_n = self._settle_and_weigh(tare)
         if self._fingers_touching() < 2:
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", "the fruit slipped out of the hand")
-        # the palm joint's reaction grows by the fruit's weight (the child's pull on the joint)
-        def weighed_kg() -> float:
-            return float(wrist_reading_n(self.robot, self.ft_joint)[2] - tare[2]) / GRAVITY_M_S2
-
-        def plausible(kg: float) -> bool:
-            return PLAUSIBLE_SHARE[0] * m.weight_kg < kg < PLAUSIBLE_SHARE[1] * m.weight_kg
-
-        mass_kg = weighed_kg()
-        if not plausible(mass_kg):  # a transient (the fruit settling in the grip, a brushed neighbour): again
-            self._settle(WEIGH_SETTLE_S)
-            mass_kg = weighed_kg()
+        if not is_free_load(load_n, m.weight_kg):  # a transient (the fruit settling, a brushed neighbour)
+            load_n = self._settle_and_weigh(tare)
+        mass_kg = weighed_kg(load_n)
         target.record.estimated_mass_kg = mass_kg
-        if not plausible(mass_kg):
-            # Still not a free fruit's weight while the fingers hold it: grade from vision alone and carry
-            # on (opening the hand here only dropped fruit that were free: 6 of 320 in a 4-seed bench).
-            log.info("%s: the wrist reads %.0f g, not a free fruit of ~%.0f g; grading from vision",
-                     target.fruit_id, mass_kg * 1000, m.weight_kg * 1000)
+        if not is_free_load(load_n, m.weight_kg):
+            # Not a free fruit's weight while the fingers hold it (the hand leans on wood or a neighbour):
+            # grade from vision alone and carry on (opening the hand here only dropped fruit that were
+            # free: 6 of 320 in a 4-seed bench).
+            log.info("%s: the wrist reads %s N, not a free fruit of ~%.0f g; grading from vision",
+                     target.fruit_id, np.round(load_n, 2).tolist(), m.weight_kg * 1000)
             mass_kg = float("nan")
-        diameter = self._fused_diameter(m, mass_kg)
+        prior = next(s for s in self.priors if s.name == m.species)
+        diameter, target.record.size_source = fused_diameter_m(m.diameter_m, m.dims_m, mass_kg, prior)
+        target.record.vision_diameter_m = m.diameter_m
         grade = self.scenario.grade_of(diameter)
         target.record.estimated_diameter_m = diameter
         target.record.grade_assigned = grade
@@ -689,21 +672,6 @@ class Episode:
 
     # --- helpers --------------------------------------------------------------------------------------
 
-    def _fused_diameter(self, m, mass_kg: float) -> float:
-        """Vision diameter and the diameter the weighed mass implies, weighted by their uncertainties."""
-        prior = next(s for s in self.priors if s.name == m.species)
-        if not (math.isfinite(mass_kg) and mass_kg > 0):
-            return m.diameter_m
-        shape = m.dims_m[0] * m.dims_m[1] * m.dims_m[2] / max(m.diameter_m, 1e-6) ** 3
-        d_mass = (6.0 * mass_kg / (math.pi * prior.density_kg_m3 * max(shape, 0.5))) ** (1.0 / 3.0)
-        # Uncertainties, as measured on the shipped scenes (docs/episodes.md): vision ~0.5 mm; the wrist
-        # reading ~30 g (the fixed-joint reaction carries the grip's transients), density spread ~4 %.
-        var_vision = VISION_DIAMETER_SIGMA_M ** 2
-        rel = math.hypot(WEIGHING_SIGMA_KG / mass_kg, DENSITY_RELATIVE_SIGMA) / 3.0
-        var_mass = (d_mass * rel) ** 2
-        w = var_mass / (var_mass + var_vision)
-        return float(w * m.diameter_m + (1 - w) * d_mass)
-
     def _place(self, grade: str, fruit_body: int | None, fruit_in_tcp: np.ndarray, radius_m: float):
         from workcell.pick import MoveResult
 
@@ -766,6 +734,27 @@ class Episode:
 
         with self.clock.timed("execution"):
             hold(self.robot, self.sim, duration_s)
+
+    def _settle_and_weigh(self, tare_n: np.ndarray) -> np.ndarray:
+        """Hold still for ``WEIGH_SETTLE_S``; return the load on the wrist's force sensor (N, world frame).
+
+        The load is the median of every step's reading over the hold's second half, after the arm has
+        stopped (no extra simulated time; over 4 apple seeds it moved a reading by 0.4 g median). A held
+        fruit's weight pulls it straight down.
+        """
+        readings: list[np.ndarray] = []
+        start_s = self.sim.sim_time_s + WEIGH_SETTLE_S / 2
+
+        def sample(sim) -> None:
+            if sim.sim_time_s >= start_s:
+                readings.append(self.hand.external_force_n() - tare_n)
+
+        self.sim.add_hook(sample)
+        try:
+            self._settle(WEIGH_SETTLE_S)
+        finally:
+            self.sim.remove_hook(sample)
+        return np.median(np.asarray(readings), axis=0)
 
     def _fingers_touching(self) -> int:
         """Tactile: how many fingers feel a contact with anything outside the robot."""

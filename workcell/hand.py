@@ -181,6 +181,15 @@ class _FingerDrive:
         self.linkage = None
 
 
+def _descends_from(link: int, ancestor: int, parent: Mapping[int, int]) -> bool:
+    """Whether ``link`` is ``ancestor`` or beyond it in the body's tree (``parent``: pybullet's parent index)."""
+    while link >= 0:
+        if link == ancestor:
+            return True
+        link = parent[link]
+    return False
+
+
 class Hand:
     """Preshape, close and open the three-finger hand of one robot body."""
 
@@ -212,6 +221,10 @@ class Hand:
         # the spread joints' zero is finger position 1 (+-22 deg), as the generator wrote it
         self._spread_zero_rad = {1: POSITION_1_SPREAD_RAD, 2: -POSITION_1_SPREAD_RAD}
         self.palm_link = joint_index_by_name["palm_joint"]  # a link's index is its parent joint's
+        parent = {j: p.getJointInfo(body_id, j, physicsClientId=client)[16]
+                  for j in range(p.getNumJoints(body_id, physicsClientId=client))}
+        self.link_indices: frozenset[int] = frozenset(j for j in parent if _descends_from(j, self.palm_link, parent))
+        """The palm and every link beyond it: what a force sensor between wrist and palm carries."""
         self._phalanx_of_link = {j: (f, PHALANGES[k]) for f in FINGERS for k, j in enumerate(self._joints[f])}
         self._drives = {f: _FingerDrive() for f in FINGERS}
         self._max_grip_force_n = DEFAULT_GRIP_FORCE_N * 2
@@ -396,6 +409,32 @@ class Hand:
             if where is not None:
                 out[where[0]][where[1]] += point[9]
         return out
+
+    def external_force_n(self) -> np.ndarray:
+        """The force (N, world frame) that everything outside the robot exerts on the hand through contact.
+
+        This is what a force sensor between the wrist and the palm reads beyond the hand's own weight when
+        the hand is at rest: a held fruit's weight, wood or a neighbour the hand leans on. The sum runs over
+        every penetrating contact on :attr:`link_indices`.
+
+        pybullet reports a contact's friction directions for the pair in its own order (body A first, as
+        the unfiltered ``getContactPoints`` lists it) and does not turn them when a query swaps A and B, as
+        it does the normal; so the sum reads the unfiltered list, where the force on A is the normal force
+        along the normal on B plus the two friction forces along their directions. (Checked on a held
+        sphere's momentum balance, with the robot first and second. pybullet's joint force-torque sensor
+        on the palm joint read held apples at 0.58-1.63 times their mass, 5th-95th percentile over 34
+        picks; bullet3 issues #4451 and #4583 describe wrong multibody joint reactions.)
+        """
+        total = np.zeros(3)
+        for pt in p.getContactPoints(physicsClientId=self.client):
+            if pt[8] >= 0.0 or (pt[1] == self.body_id) == (pt[2] == self.body_id):
+                continue  # a near point, the robot against itself, or a contact elsewhere in the world
+            on_a = pt[9] * np.asarray(pt[7]) + pt[10] * np.asarray(pt[11]) + pt[12] * np.asarray(pt[13])
+            if pt[1] == self.body_id and pt[3] in self.link_indices:
+                total += on_a
+            elif pt[2] == self.body_id and pt[4] in self.link_indices:
+                total -= on_a
+        return total
 
     def palm_contact_n(self, object_body_id: int) -> float:
         return sum(pt[9] for pt in p.getContactPoints(bodyA=self.body_id, bodyB=object_body_id,

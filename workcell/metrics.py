@@ -50,7 +50,13 @@ class FruitRecord:
     cycle_time_s: float | None = None
     wall_time_s: float | None = None
     estimated_mass_kg: float | None = None
+    """What the wrist weighed once the fruit was off its stem (null before that)."""
     true_mass_kg: float | None = None
+    vision_diameter_m: float | None = None
+    """The cameras' diameter; ``estimated_diameter_m`` is the one graded by, after weighing."""
+    size_source: str | None = None
+    """Where the graded diameter came from: ``vision`` (no free fruit's weight on the wrist), ``fused``
+    (vision and weight by their spreads) or ``weight`` (vision far off what the fruit weighs)."""
     bin_landed: str | None = None
     configurations_tried: list[int] = field(default_factory=list)
     stage_sim_time_s: dict[str, float] = field(default_factory=dict)

@@ -28,14 +28,22 @@ __all__ = ["Survey", "perception_settings", "platform_camera", "platform_pose", 
 
 
 def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
-    """What the robot may know per species: colour, mean density, size range, mean aspect ratio."""
+    """What the robot may know per species: colour, density (mean and spread), size range, mean aspect ratio."""
     out = []
     for s in scenario.species:
-        density, _ = s.density_kg_m3.expected_mean_std()
+        density, density_std = s.density_kg_m3.expected_mean_std()
         aspect, _ = s.aspect_ratio.expected_mean_std()
         out.append(SpeciesPrior(s.name, tuple(float(c) for c in s.colour_rgb), float(density),
-                                float(s.diameter_m.min), float(s.diameter_m.max), float(aspect)))
+                                float(s.diameter_m.min), float(s.diameter_m.max), float(aspect),
+                                density_relative_std=float(density_std / density), mass_line_kg=_mass_line(s)))
     return tuple(out)
+
+
+def _mass_line(species) -> tuple[float, float, float] | None:
+    model = species.mass_model
+    if model.kind != "linear_diameter":
+        return None
+    return float(model.intercept_kg), float(model.slope_kg_per_m), float(model.noise_kg)
 
 
 def perception_settings(scenario) -> PerceptionSettings:

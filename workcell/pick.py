@@ -304,10 +304,3 @@ def candidate_approaches(centre_m: np.ndarray, radius_m: float, free_directions)
                            np.asarray(d.direction_world), standoff, depth, roll_rad=roll)
             for roll in APPROACH_ROLLS_RAD for d in free]
 
-
-def wrist_reading_n(robot: Robot, joint_index: int) -> np.ndarray:
-    """The wrist force-torque sensor's force, rotated into the world frame (N)."""
-    reaction = p.getJointState(robot.body_id, joint_index, physicsClientId=robot.client)[2]
-    child_rot = np.array(p.getMatrixFromQuaternion(
-        robot.link_pose("palm").quaternion_xyzw.tolist())).reshape(3, 3)
-    return child_rot @ np.asarray(reaction[:3])
