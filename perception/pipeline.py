@@ -79,6 +79,29 @@ def view_quality(q: Percept) -> float:
     return float(m.confidence) * (0.25 if "cut_by_border" in m.flags else 1.0)
 
 
+def sees_past(frame: Frame, centre_world_m, radius_m: float, margin_m: float = 0.02) -> bool | None:
+    """Whether ``frame`` looks through the place a fruit of ``radius_m`` at ``centre_world_m`` would fill.
+
+    True: the depth at the centre's pixel (median of a patch half the fruit's apparent radius across) lies
+    beyond the fruit's back by more than ``margin_m``, so it is not there any more. False: something is
+    at or in front of it (the fruit, or a leaf hiding it). None: the place is outside the view or behind
+    the camera, so the frame cannot tell.
+    """
+    camera_from_world = np.linalg.inv(frame.world_from_camera)
+    p = camera_from_world[:3, :3] @ np.asarray(centre_world_m, dtype=float) + camera_from_world[:3, 3]
+    if p[2] <= radius_m:
+        return None
+    k = frame.intrinsic_cv
+    u, v = k[0, 0] * p[0] / p[2] + k[0, 2], k[1, 1] * p[1] / p[2] + k[1, 2]
+    half = max(1, int(0.5 * radius_m * k[0, 0] / p[2]))
+    h, w = frame.depth_m.shape
+    col, row = int(round(u)), int(round(v))
+    if not (half <= col < w - half and half <= row < h - half):
+        return None
+    depth = float(np.median(frame.depth_m[row - half:row + half + 1, col - half:col + half + 1]))
+    return bool(depth > p[2] + radius_m + margin_m)
+
+
 def _accept(det: Detection, m: Measurement | MeasurementError, frame: Frame, priors: tuple[SpeciesPrior, ...],
             settings: PerceptionSettings) -> Percept | None:
     """Keep a measured blob if it is a plausible fruit, with its species settled by colour and size."""

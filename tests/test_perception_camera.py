@@ -87,3 +87,30 @@ def test_bad_camera_parameters_are_input_errors(field, kwargs):
     with pytest.raises(InputError) as info:
         CameraModel(**args)
     assert info.value.field == field
+
+
+def test_a_frame_tells_whether_a_fruit_is_still_where_it_was_seen():
+    """The wrist camera's check before a grasp (perception.pipeline.sees_past): the fruit in view, the
+    same place once the fruit has gone, a leaf hiding the place, and a place outside the view."""
+    from perception_scenes import add_leaf
+
+    from perception.pipeline import sees_past
+
+    client = p.connect(p.DIRECT)
+    try:
+        renderer = tiny_renderer(client)
+        here, elsewhere = np.array([0.5, 0.0, 1.4]), np.array([0.5, 0.25, 1.4])
+        world_from_camera = look_at([0.0, 0.0, 1.4], here)
+        fruit = add_fruit(client, here, 0.075, (0.8, 0.1, 0.1, 1.0)).body_id
+        assert sees_past(capture(client, CAMERA, world_from_camera, renderer), here, 0.0375) is False
+        p.resetBasePositionAndOrientation(fruit, elsewhere.tolist(), (0, 0, 0, 1), physicsClientId=client)
+        frame = capture(client, CAMERA, world_from_camera, renderer)
+        assert sees_past(frame, here, 0.0375) is True  # moved aside: the camera sees past its place
+        assert sees_past(frame, elsewhere, 0.0375) is False  # and finds it where it went
+        assert sees_past(frame, np.array([-0.5, 0.0, 1.4]), 0.0375) is None  # behind the camera
+        assert sees_past(frame, np.array([0.5, 2.0, 1.4]), 0.0375) is None  # outside the view
+        add_leaf(client, np.array([0.3, 0.0, 1.4]), size_m=(0.002, 0.08, 0.08))
+        hidden = capture(client, CAMERA, world_from_camera, renderer)
+        assert sees_past(hidden, here, 0.0375) is False  # a leaf in front: it cannot tell, so not gone
+    finally:
+        p.disconnect(physicsClientId=client)

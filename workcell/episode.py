@@ -21,7 +21,7 @@ import pybullet as p
 
 from perception.camera import CameraModel
 from perception.capture import capture, release_renderer, select_renderer
-from perception.pipeline import Percept, perceive_frame, view_quality
+from perception.pipeline import Percept, perceive_frame, sees_past, view_quality
 from planning.goal_set import lift_offsets_m
 from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
@@ -64,6 +64,7 @@ scored from the truth) once this much time has passed."""
 NEIGHBOUR_RADIUS_M = 0.15
 """Fruit this close to the target may be brushed on the straight approach and pull-back (see
 Episode._neighbours_of): the open hand's reach around the fruit."""
+GONE_REASON = "the wrist camera sees through where the fruit was seen (moved or fallen since)"
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
@@ -124,6 +125,8 @@ class AttemptResult:
     """Where it ended: "reach", "approach", "grasp", "detach", "place", or "done"."""
     reason: str = ""
     unreachable: bool = False
+    gone: bool = False
+    """The wrist camera looked through the place the fruit was seen at: it moved or fell meanwhile."""
     outcome: str = ""
     """The fruit's outcome so far (picked, dropped, damaged, missed, unreachable)."""
 
@@ -195,6 +198,7 @@ class Episode:
         self.current: Target | None = None
         self._in_flight: list[Target] = []
         self._last_wrist_rgb: np.ndarray | None = None
+        self._last_wrist_frame = None
         self.events: list[dict[str, Any]] = []
         self.false_positive_count = 0
         self.wall_t0 = time.perf_counter()
@@ -272,6 +276,7 @@ class Episode:
             world_from_camera = self.robot.world_from_link(self.robot.spec.wrist_camera_link)
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
             self._last_wrist_rgb = frame.rgb
+            self._last_wrist_frame = frame
             percepts = perceive_frame(frame, self.priors, self.settings)
         self._note_discoveries(percepts)
         best, best_d = None, MATCH_RADIUS_M
@@ -320,7 +325,9 @@ class Episode:
             if reached.ok:
                 return target
             target.record.failures.append(f"{reached.stage}: {reached.reason}")
-            self._finish_current("unreachable" if reached.unreachable else "missed")
+            # a fruit gone from where it was seen is scored where it is (on its stem elsewhere: a later
+            # survey may find it there; on the ground: knocked off)
+            self._finish_current("unreachable" if reached.unreachable else None if reached.gone else "missed")
         return None
 
     def attempt(self, configuration: int, await_landing: bool = False) -> AttemptResult:
@@ -339,8 +346,10 @@ class Episode:
         if target.attempted:  # the paper's loop: back to the pre-grasp pose, look again
             again = self._return_and_look(target)
             if not again.ok:
-                result = AttemptResult(configuration, False, again.stage, again.reason, outcome="missed")
+                result = AttemptResult(configuration, False, again.stage, again.reason, gone=again.gone, outcome="missed")
                 record.failures.append(f"{result.stage}: {result.reason}")
+                if again.gone:
+                    result.outcome = self._score(target, result)
                 return result
         target.attempted = True
         result = self._grasp_and_place(target, configuration)
@@ -359,7 +368,7 @@ class Episode:
         for k in range(self.scenario.episode.max_attempts):
             configuration = target.ranking.configurations[k % len(target.ranking.configurations)]
             result = self.attempt(configuration)
-            if result.ok or result.outcome in ("dropped", "damaged"):
+            if result.ok or result.gone or result.outcome in ("dropped", "damaged"):
                 break
         record = target.record
         self._finish_current()
@@ -461,7 +470,8 @@ class Episode:
             return AttemptResult(0, False, "reach", "no verified IK for any free approach", unreachable=True)
         if move is None or not move.ok:
             return AttemptResult(0, False, "reach", move.reason if move is not None else "no approach line")
-        self._look(target)
+        if not self._look(target):
+            return AttemptResult(0, False, "reach", GONE_REASON, gone=True)
         target.ranking = self.choose(target.percept)
         target.record.reason = target.ranking.reason
         return AttemptResult(0, True, "reach")
@@ -487,15 +497,22 @@ class Episode:
             checker.allowed_body_ids = saved_allowed
             checker.sync_hand()
 
-    def _look(self, target: Target) -> None:
+    def _look(self, target: Target) -> bool:
         """The wrist camera's close look replaces the fruit's size and centre when it is the better view
         of the same fruit (as between platform cameras: ``view_quality``; up close a neighbour or the
-        fingers can hide part of it, and one such look measured a 59 mm orange as 69 mm)."""
+        fingers can hide part of it, and one such look measured a 59 mm orange as 69 mm).
+
+        False when the look sees through the place the fruit was seen at: a neighbour's pick pushed it
+        aside or off its stem since the survey (on 20 apple seeds, grasps at such places knocked 7
+        displaced fruit off: the fingers met them 6-10 cm from where they had hung)."""
         closer = self.look_closer(target.centre_m)
         if closer is not None and view_quality(closer) >= view_quality(target.percept):
             target.percept = closer
             target.record.estimated_diameter_m = closer.measurement.diameter_m
         target.wrist_rgb = self._last_wrist_rgb
+        if closer is not None:
+            return True
+        return sees_past(self._last_wrist_frame, target.centre_m, target.measurement.diameter_m / 2) is not True
 
     def _return_and_look(self, target: Target) -> AttemptResult:
         """After a failed grasp: hand open, straight back to the pre-grasp pose, a fresh look."""
@@ -511,7 +528,8 @@ class Episode:
         if path is None:
             return AttemptResult(0, False, "reach", why)
         self.mover.execute(path, velocity_scale=0.5)
-        self._look(target)
+        if not self._look(target):
+            return AttemptResult(0, False, "reach", GONE_REASON, gone=True)
         return AttemptResult(0, True, "reach")
 
     def _grasp_and_place(self, target: Target, configuration: int) -> AttemptResult:
