@@ -60,6 +60,10 @@ class SpeciesPrior:
     """Nominal polar / equatorial axis ratio (1 for round fruit, about 1.3 for lemons)."""
     density_relative_std: float = 0.04
     """The species' spread of density over its mean (what a weighed mass says about size)."""
+    equatorial_ratio: float = 1.0
+    """Nominal smaller / larger equatorial axis ratio."""
+    shape_relative_std: float = 0.0
+    """Spread of the volume's shape factor (aspect x equatorial ratio) over its nominal value."""
     mass_line_kg: tuple[float, float, float] | None = None
     """Where the species has a published mass-diameter regression: (intercept kg, slope kg/m, residual
     standard deviation kg). A weighed mass then gives the diameter directly."""

@@ -12,7 +12,9 @@ from workcell.perception_setup import species_priors
 from workcell.scenario import load_scenario
 from workcell.weighing import GRAVITY_M_S2, fused_diameter_m, is_free_load, weighed_kg
 
-APPLE = SpeciesPrior("apple", (0.8, 0.1, 0.1), 850.0, 0.05, 0.10, density_relative_std=0.03)
+APPLE = SpeciesPrior("apple", (0.8, 0.1, 0.1), 850.0, 0.05, 0.10, density_relative_std=0.03, shape_relative_std=0.03)
+LEMON = SpeciesPrior("lemon", (0.9, 0.8, 0.1), 980.0, 0.05, 0.09, aspect_ratio=1.3, equatorial_ratio=0.975,
+                     density_relative_std=0.04, shape_relative_std=0.046)
 ORANGE_LINE = (-0.2128, 5.344, 0.008)
 ORANGE = SpeciesPrior("orange", (1.0, 0.5, 0.0), 960.0, 0.05, 0.10, mass_line_kg=ORANGE_LINE)
 
@@ -37,7 +39,7 @@ def test_a_free_fruit_pulls_straight_down():
 
 def test_vision_and_weight_that_agree_are_fused_near_vision():
     mass = sphere_kg(0.075, 850.0)
-    diameter, source = fused_diameter_m(0.0753, (0.0753,) * 3, mass, APPLE)
+    diameter, source = fused_diameter_m(0.0753, mass, APPLE)
     assert source == "fused"
     assert 0.0750 < diameter < 0.0753
     assert diameter - 0.0750 > 0.0753 - diameter  # vision (0.5 mm) is the sharper of the two
@@ -45,20 +47,26 @@ def test_vision_and_weight_that_agree_are_fused_near_vision():
 
 def test_vision_far_off_the_weight_is_overruled():
     mass = sphere_kg(0.075, 850.0)
-    diameter, source = fused_diameter_m(0.090, (0.090,) * 3, mass, APPLE)  # measured across a leaf
+    diameter, source = fused_diameter_m(0.090, mass, APPLE)  # measured across a leaf
     assert source == "weight"
-    assert diameter == pytest.approx(0.075, abs=1e-6)  # vision's box gave only the shape
+    assert diameter == pytest.approx(0.075, abs=1e-6)  # from the weight and the species alone
+
+
+def test_an_elongated_fruit_sizes_by_its_species_shape():
+    mass = 980.0 * math.pi / 6.0 * 0.060 ** 3 * 1.3 * 0.975  # a 60 mm lemon of nominal shape
+    diameter, source = fused_diameter_m(0.075, mass, LEMON)  # vision measured it across a neighbour
+    assert source == "weight" and diameter == pytest.approx(0.060, abs=1e-6)
 
 
 def test_no_free_weight_leaves_vision_alone():
-    assert fused_diameter_m(0.0753, (0.0753,) * 3, float("nan"), APPLE) == (0.0753, "vision")
+    assert fused_diameter_m(0.0753, float("nan"), APPLE) == (0.0753, "vision")
 
 
 def test_a_species_with_a_mass_line_sizes_by_the_line():
     mass = ORANGE_LINE[0] + ORANGE_LINE[1] * 0.070
-    near, source = fused_diameter_m(0.0702, (0.0702, 0.069, 0.066), mass, ORANGE)
+    near, source = fused_diameter_m(0.0702, mass, ORANGE)
     assert source == "fused" and 0.0700 < near < 0.0702
-    far, source = fused_diameter_m(0.080, (0.080, 0.078, 0.075), mass, ORANGE)
+    far, source = fused_diameter_m(0.080, mass, ORANGE)
     assert source == "weight" and far == pytest.approx(0.070, abs=1e-9)
 
 

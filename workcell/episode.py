@@ -503,8 +503,8 @@ class Episode:
         fingers can hide part of it, and one such look measured a 59 mm orange as 69 mm).
 
         False when the look sees through the place the fruit was seen at: a neighbour's pick pushed it
-        aside or off its stem since the survey (on 20 apple seeds, grasps at such places knocked 7
-        displaced fruit off: the fingers met them 6-10 cm from where they had hung)."""
+        aside or off its stem since the survey (of 8 apple fruit on 20 seeds that the fingers closed on
+        nothing, the 4 traced had been pushed 7-11 cm aside (3) or off (1), and the grasp knocked them off)."""
         closer = self.look_closer(target.centre_m)
         if closer is not None and view_quality(closer) >= view_quality(target.percept):
             target.percept = closer
@@ -597,7 +597,7 @@ class Episode:
                      target.fruit_id, np.round(load_n, 2).tolist(), m.weight_kg * 1000)
             mass_kg = float("nan")
         prior = next(s for s in self.priors if s.name == m.species)
-        diameter, target.record.size_source = fused_diameter_m(m.diameter_m, m.dims_m, mass_kg, prior)
+        diameter, target.record.size_source = fused_diameter_m(m.diameter_m, mass_kg, prior)
         target.record.vision_diameter_m = m.diameter_m
         grade = self.scenario.grade_of(diameter)
         target.record.estimated_diameter_m = diameter

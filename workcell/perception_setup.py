@@ -10,6 +10,7 @@ Only pixels reach estimation; nothing here reads simulator truth.
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -28,14 +29,18 @@ __all__ = ["Survey", "perception_settings", "platform_camera", "platform_pose", 
 
 
 def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
-    """What the robot may know per species: colour, density (mean and spread), size range, mean aspect ratio."""
+    """What the robot may know per species: colour, density and shape (means and spreads), size range."""
     out = []
     for s in scenario.species:
         density, density_std = s.density_kg_m3.expected_mean_std()
-        aspect, _ = s.aspect_ratio.expected_mean_std()
+        aspect, aspect_std = s.aspect_ratio.expected_mean_std()
+        equatorial, equatorial_std = s.equatorial_ratio.expected_mean_std()
         out.append(SpeciesPrior(s.name, tuple(float(c) for c in s.colour_rgb), float(density),
                                 float(s.diameter_m.min), float(s.diameter_m.max), float(aspect),
-                                density_relative_std=float(density_std / density), mass_line_kg=_mass_line(s)))
+                                density_relative_std=float(density_std / density),
+                                equatorial_ratio=float(equatorial),
+                                shape_relative_std=float(math.hypot(aspect_std / aspect, equatorial_std / equatorial)),
+                                mass_line_kg=_mass_line(s)))
     return tuple(out)
 
 

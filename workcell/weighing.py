@@ -49,31 +49,32 @@ def is_free_load(load_n: np.ndarray, estimated_kg: float) -> bool:
             and math.hypot(float(load_n[0]), float(load_n[1])) <= FREE_LOAD_TILT * down_n)
 
 
-def weight_diameter_m(mass_kg: float, shape: float, prior: SpeciesPrior) -> tuple[float, float]:
-    """The diameter a weighed mass implies and its standard deviation (m).
+def weight_diameter_m(mass_kg: float, prior: SpeciesPrior) -> tuple[float, float]:
+    """The diameter a weighed mass implies and its standard deviation (m), from the species alone.
 
-    ``shape`` is the fruit's volume over that of the sphere of its diameter (the product of vision's box
-    edges over the diameter cubed): a shape, so an error of scale in vision does not carry over.
+    The species' nominal shape, not vision's box: where vision is far off, its box is usually off in
+    shape as well (a lemon measured across a neighbour looks rounder), and a weight diameter from it was
+    3-5 mm too large for the 4 lemons vision overstated by 10-16 mm on 20 citrus seeds.
     """
     if prior.mass_line_kg is not None:  # the species' published mass-diameter line
         intercept_kg, slope_kg_per_m, residual_kg = prior.mass_line_kg
         d_m = (mass_kg - intercept_kg) / slope_kg_per_m
         return d_m, math.hypot(residual_kg, WEIGHING_RELATIVE_SIGMA * mass_kg) / slope_kg_per_m
     # mass over density is the volume; the diameter goes with its cube root (a third of the spreads)
-    d_m = (6.0 * mass_kg / (math.pi * prior.density_kg_m3 * max(shape, 0.5))) ** (1.0 / 3.0)
-    return d_m, d_m * math.hypot(WEIGHING_RELATIVE_SIGMA, prior.density_relative_std) / 3.0
+    shape = prior.aspect_ratio * prior.equatorial_ratio
+    d_m = (6.0 * mass_kg / (math.pi * prior.density_kg_m3 * shape)) ** (1.0 / 3.0)
+    spread = math.sqrt(WEIGHING_RELATIVE_SIGMA ** 2 + prior.density_relative_std ** 2 + prior.shape_relative_std ** 2)
+    return d_m, d_m * spread / 3.0
 
 
-def fused_diameter_m(vision_m: float, dims_m: tuple[float, float, float], mass_kg: float,
-                     prior: SpeciesPrior) -> tuple[float, str]:
+def fused_diameter_m(vision_m: float, mass_kg: float, prior: SpeciesPrior) -> tuple[float, str]:
     """The diameter to grade by and where it came from (``vision``, ``fused`` or ``weight``).
 
     A NaN mass (no free fruit's weight on the wrist) leaves vision alone.
     """
     if not (math.isfinite(mass_kg) and mass_kg > 0):
         return vision_m, "vision"
-    shape = dims_m[0] * dims_m[1] * dims_m[2] / max(vision_m, 1e-6) ** 3
-    d_mass, sd_mass = weight_diameter_m(mass_kg, shape, prior)
+    d_mass, sd_mass = weight_diameter_m(mass_kg, prior)
     var_mass, var_vision = sd_mass ** 2, VISION_DIAMETER_SIGMA_M ** 2
     if abs(vision_m - d_mass) > VETO_SIGMAS * math.sqrt(var_mass + var_vision):
         log.info("%s: vision %.1f mm, the weight says %.1f mm; grading by weight", prior.name,
