@@ -23,7 +23,7 @@ def main(seed: int = 0) -> None:
             for configuration in target.ranking.configurations[: scenario.episode.max_attempts]:
                 result = episode.attempt(configuration)
                 print(f"    configuration {configuration}: {result.outcome or result.stage} {result.reason}")
-                if result.ok or result.outcome in ("dropped", "damaged"):
+                if result.ok or result.gone or result.outcome in ("dropped", "damaged"):
                     break
         result = episode.result()
 
