@@ -22,6 +22,7 @@ import pybullet as p
 from perception.camera import CameraModel
 from perception.capture import capture, release_renderer, select_renderer
 from perception.pipeline import Percept, perceive_frame, sees_past, view_quality
+from perception.types import Frame
 from planning.goal_set import lift_offsets_m
 from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
@@ -197,8 +198,7 @@ class Episode:
         self._survey_cache: list[Percept] | None = None
         self.current: Target | None = None
         self._in_flight: list[Target] = []
-        self._last_wrist_rgb: np.ndarray | None = None
-        self._last_wrist_frame = None
+        self._last_wrist_frame: Frame | None = None
         self.events: list[dict[str, Any]] = []
         self.false_positive_count = 0
         self.wall_t0 = time.perf_counter()
@@ -275,7 +275,6 @@ class Episode:
         with self.clock.timed("perception"):
             world_from_camera = self.robot.world_from_link(self.robot.spec.wrist_camera_link)
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
-            self._last_wrist_rgb = frame.rgb
             self._last_wrist_frame = frame
             percepts = perceive_frame(frame, self.priors, self.settings)
         self._note_discoveries(percepts)
@@ -509,7 +508,7 @@ class Episode:
         if closer is not None and view_quality(closer) >= view_quality(target.percept):
             target.percept = closer
             target.record.estimated_diameter_m = closer.measurement.diameter_m
-        target.wrist_rgb = self._last_wrist_rgb
+        target.wrist_rgb = self._last_wrist_frame.rgb
         if closer is not None:
             return True
         return sees_past(self._last_wrist_frame, target.centre_m, target.measurement.diameter_m / 2) is not True

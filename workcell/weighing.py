@@ -43,10 +43,9 @@ def weighed_kg(load_n: np.ndarray) -> float:
 
 def is_free_load(load_n: np.ndarray, estimated_kg: float) -> bool:
     """Whether the wrist's load is a free fruit's weight: nearly straight down, of a plausible size."""
-    down_n = -float(load_n[2])
-    kg = down_n / GRAVITY_M_S2
+    kg = weighed_kg(load_n)
     return (PLAUSIBLE_SHARE[0] * estimated_kg < kg < PLAUSIBLE_SHARE[1] * estimated_kg
-            and math.hypot(float(load_n[0]), float(load_n[1])) <= FREE_LOAD_TILT * down_n)
+            and math.hypot(float(load_n[0]), float(load_n[1])) <= FREE_LOAD_TILT * -float(load_n[2]))
 
 
 def weight_diameter_m(mass_kg: float, prior: SpeciesPrior) -> tuple[float, float]:
