@@ -210,6 +210,9 @@ class CollisionChecker:
     invalid when any counted pair is closer than this; in the simulated world Bullet reports
     penetrations only, so it has no effect there. ``world``: check in that planning world instead (its
     ``clearance_m`` is the margin, and ``margin_m`` may not exceed it); all ids stay simulated ids.
+    ``obstacle_slack_m`` (planning world only): obstacle contacts count only when deeper than this into
+    the inflated obstacles, so valid states keep ``clearance_m - obstacle_slack_m`` from the real ones (for
+    short, slow moves beside wood, such as the detaching pull); the robot's own pairs keep no slack.
     """
 
     def __init__(
@@ -223,6 +226,7 @@ class CollisionChecker:
         margin_m: float = 0.0,
         target: TargetAllowance | None = None,
         world: PlanningWorldLike | None = None,
+        obstacle_slack_m: float = 0.0,
     ) -> None:
         rclient, self._robot_id, robot_arm_joints, tcp_link, urdf_path = _robot_parts(robot)
         if rclient != client:
@@ -239,6 +243,10 @@ class CollisionChecker:
         if world is not None and margin_m > self.clearance_m + 1e-12:
             raise ValueError(f"margin_m {margin_m} exceeds the planning world's clearance {self.clearance_m}: "
                              "build the world with a larger clearance_m")
+        if not 0.0 <= obstacle_slack_m <= self.clearance_m:
+            raise ValueError(f"obstacle_slack_m must be within [0, the planning world's clearance "
+                             f"{self.clearance_m}], got {obstacle_slack_m!r}")
+        self.obstacle_slack_m = float(obstacle_slack_m)
         # in a planning world the margin is in the geometry (inflated obstacles), contacts are penetrations
         self.margin_m = float(margin_m) if world is None else 0.0
         self._sim_body_of: dict[int, int] = {} if world is None else dict(world.sim_body_of)
@@ -514,6 +522,8 @@ class CollisionChecker:
             return frozenset((c.link_a, c.link_b)) not in self._ignored_self
         if c.body_b == self._attached_id:
             return False  # the held fruit against the robot carrying it
+        if c.distance_m >= -self.obstacle_slack_m:
+            return False
         body = self._sim_body_of.get(c.body_b, c.body_b) if self.world is not None else c.body_b
         if (self.world is None and body == self._robot_id) or body in self.allowed_body_ids:
             return False
@@ -580,12 +590,12 @@ class CollisionChecker:
                 return False
         if self._attached_id is not None:
             for r in p.getContactPoints(bodyA=self._attached_id, physicsClientId=client):
-                if r[8] < margin_m and self._counted_attached(int(r[2])):
+                if r[8] < margin_m and self._counted_attached(int(r[2]), r[8]):
                     return False
         return True
 
-    def _counted_attached(self, body_b: int) -> bool:
-        if body_b == self.twin_id:
+    def _counted_attached(self, body_b: int, distance_m: float) -> bool:
+        if body_b == self.twin_id or distance_m >= -self.obstacle_slack_m:
             return False
         if self.world is not None:
             body_b = self._sim_body_of.get(body_b, body_b)

@@ -164,6 +164,35 @@ def test_valid_states_keep_the_clearance(apple):
         assert checker.default_motion_step_m() == pytest.approx(min(MAX_MOTION_STEP_M, 2 * clearance))
 
 
+def test_obstacle_slack_keeps_the_rest_of_the_clearance(apple):
+    """With 2 cm of inflation and 1.5 cm of slack, valid states keep >= 0.5 cm from the exact copies; the
+    slack admits every state the strict checker does and more; slack beyond the inflation is refused."""
+    client, scene, pairs, obstacles = apple
+    rng = np.random.default_rng(12)
+    with PlanningWorld.from_scene(scene, 0.02) as inflated, PlanningWorld.from_scene(scene, 0.0) as exact:
+        strict = CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated)
+        slack = CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated, obstacle_slack_m=0.015)
+        probe = CollisionChecker(client, scene.robot, obstacles, pairs, world=exact)
+        fixed = {link for link in probe._link_names if probe._rigid_root(link) == -1}
+        only_slack = 0
+        for q in _near_ready(scene, strict, rng, 300):
+            ok_strict, ok_slack = strict.is_valid(q), slack.is_valid(q)
+            assert ok_slack or not ok_strict, q
+            if not ok_slack or ok_strict:
+                continue
+            only_slack += 1
+            probe.set_twin_q(q)
+            nearest = min((c[8] for body in exact.sim_body_of
+                           for c in p.getClosestPoints(exact.twin_id, body, 0.05, physicsClientId=exact.client)
+                           if c[3] not in fixed), default=0.05)
+            assert nearest >= 0.005 - 2e-3, (q, nearest)
+        assert only_slack >= 3
+        with pytest.raises(ValueError, match="obstacle_slack_m"):
+            CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated, obstacle_slack_m=0.03)
+        with pytest.raises(ValueError, match="obstacle_slack_m"):
+            CollisionChecker(client, scene.robot, obstacles, pairs, obstacle_slack_m=0.001)  # no inflation to use
+
+
 def test_fruit_follow_the_simulation_and_keep_their_ids(apple):
     """A fruit that moved is where the sim has it; the checker speaks simulated ids (allowed, target)."""
     client, scene, pairs, obstacles = apple

@@ -209,3 +209,17 @@ def test_egl_and_tiny_renderers_draw_every_fruit_at_its_own_size(scenario, tmp_p
     ratio = np.array([counts["egl"][k] / counts["tiny"][k] for k in both])
     assert np.all(np.abs(ratio - 1.0) < 0.12), dict(zip(both, ratio.round(3), strict=True))
     assert set(Path(tempfile.gettempdir()).glob("fruit_workcell_build_*")) <= leftovers
+
+
+def test_the_fruit_at_a_measured_centre_is_the_one_around_it_not_one_in_front(client):
+    """Every fruit's centre picks its own body, also where a single ray from the robot's side first meets
+    a neighbour hanging in front (apple seed 15 has one: a pull-back once counted the held fruit as wood)."""
+    scene = _build(client, load_scenario("apple"), 15)
+    in_front = 0
+    for f in scene.fruits:
+        centre = f.position_m()
+        assert scene.fruit_body_at(centre) == f.body_id, f.id
+        first = p.rayTest((centre - [0.2, 0.0, 0.0]).tolist(), centre.tolist(), physicsClientId=client)[0][0]
+        in_front += first != f.body_id and first in scene.fruit_body_ids()
+    assert in_front >= 1
+    assert scene.fruit_body_at(np.array([0.0, 0.0, 5.0])) is None

@@ -34,12 +34,12 @@ from workcell.perception_setup import perception_settings, species_priors, surve
 from workcell.pick import (
     APPROACH_SPEED_SCALE,
     DETACH_SPEED_SCALE,
-    PULL_BACK_M,
     TWIST_RAD,
     WEIGH_SETTLE_S,
     Mover,
     StageClock,
     candidate_approaches,
+    pull_moves,
 )
 from workcell.planning_world import PlanningWorld
 from workcell.scenario import Scenario, load_scenario
@@ -66,6 +66,13 @@ NEIGHBOUR_RADIUS_M = 0.15
 """Fruit this close to the target may be brushed on the straight approach and pull-back (see
 Episode._neighbours_of): the open hand's reach around the fruit."""
 GONE_REASON = "the wrist camera sees through where the fruit was seen (moved or fallen since)"
+ALTERNATIVE_DIRECTIONS = 6
+"""Blocked approach directions (the most open first) searched for another arm posture with an open line."""
+ALTERNATIVE_LIFTS_M = lift_offsets_m(span_m=0.3, step_m=0.05)[1:]
+"""Lift offsets tried for another posture of a pre-grasp pose whose straight approach is blocked."""
+PULL_CLEARANCE_M = 0.002
+"""Where every detaching pull is blocked at the planning clearance, the pulls are tried keeping only this
+much from the real wood and fruit (checked at 12 waypoints, not 6)."""
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
@@ -455,9 +462,15 @@ class Episode:
                 # Blocked for the likely configuration: directions where another configuration the
                 # paper's loop would try has an open line come first (then the attempts that would only
                 # meet a blocked line cost no motion), the rest after.
-                blocked_lines.sort(key=lambda item: not any(
-                    self._approach_is_open(checker, item[1], c, centre, m.diameter_m, item[0], allowance)
-                    for c in ranked[1:]))
+                def open_for_any(a, q) -> bool:
+                    return any(self._approach_is_open(checker, q, c, centre, m.diameter_m, a, allowance) for c in ranked)
+
+                blocked_lines.sort(key=lambda item: not open_for_any(*item))
+                if blocked_lines and not open_for_any(*blocked_lines[0]):
+                    # Blocked for every configuration at these postures: the arm's posture at another lift
+                    # height (or elbow branch) may keep the forearm or the wrist off the wood, a neighbour
+                    # or the lift carriage on the line (another posture freed 2 of 10 such fruit traced).
+                    blocked_lines = self._other_postures(checker, blocked_lines, open_for_any) + blocked_lines
                 for a, q in blocked_lines:
                     move = self.mover.plan_to(checker, q)
                     if move.ok:
@@ -474,6 +487,16 @@ class Episode:
         target.ranking = self.choose(target.percept)
         target.record.reason = target.ranking.reason
         return AttemptResult(0, True, "reach")
+
+    def _other_postures(self, checker, blocked_lines: list, is_open, limit: int = ALTERNATIVE_DIRECTIONS):
+        """For the first ``limit`` blocked (approach, q): the first other solution of its pre-grasp pose
+        (lift offsets ``ALTERNATIVE_LIFTS_M``) whose straight line ``is_open``; [(approach, q)]."""
+        found = []
+        for a, q in blocked_lines[:limit]:
+            goals = self.mover.goal_set(checker, a.pre_grasp, q, accept=lambda q2, a=a: is_open(a, q2),
+                                        offsets_m=ALTERNATIVE_LIFTS_M, max_goals=2)
+            found += [(a, g) for g in goals if not np.array_equal(g, q)]  # the set starts with q itself
+        return found
 
     def _approach_is_open(self, checker, pre_grasp_q: np.ndarray, configuration: int, centre_m: np.ndarray,
                           diameter_m: float, approach, allowance: TargetAllowance | None) -> bool:
@@ -562,15 +585,8 @@ class Episode:
         # detach: pull back along the approach, twisting (apples) or clipped first (citrus)
         fruit = self.scene.fruit_of_body(fruit_body) if fruit_body is not None else None
         clip = fruit is not None and fruit.detach_method == "clip"
-        checker = self.mover.checker(allowed=((fruit_body,) if fruit_body is not None else ()) + self._neighbours_of(centre))
-        try:
-            for pull_m in (PULL_BACK_M, 0.5 * PULL_BACK_M):  # a shorter pull where the full one is blocked
-                back = TcpPose(grasp.position_m - chosen.approach_world * pull_m, grasp.quaternion_xyzw)
-                path, why = self.mover.straight(checker, self.mover.current_q(), back)
-                if path is not None:
-                    break
-        finally:
-            checker.close()
+        path, why = self._pull_path(grasp, chosen.approach_world,
+                                    ((fruit_body,) if fruit_body is not None else ()) + self._neighbours_of(centre))
         if path is None:  # planned before the stem is cut: a blocked pull-back leaves the fruit on its stem
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", why)
@@ -610,6 +626,27 @@ class Episode:
             return AttemptResult(configuration, False, "place", placed.reason)
         target.released_at_s = self.sim.sim_time_s
         return AttemptResult(configuration, True, "done")
+
+    def _pull_path(self, grasp: TcpPose, approach_world: np.ndarray, allowed: tuple[int, ...]):
+        """Joint waypoints of the detaching pull from the grasp (``pull_moves``, the preferred first), or
+        None and why. Where every pull is blocked at the planning clearance, the pulls are tried again
+        closer to the wood (``PULL_CLEARANCE_M``, finer steps): the closed fingers around a fruit hanging
+        beside its spur often cannot keep the full clearance from it on the way out (of 6 apple fruit traced
+        whose every pull was blocked so, 3 were then picked)."""
+        why = ""
+        clearance_m = self.mover.world.clearance_m if self.mover.world is not None else 0.0
+        for slack_m, steps in ((0.0, 6), (max(0.0, clearance_m - PULL_CLEARANCE_M), 12)):
+            checker = self.mover.checker(allowed=allowed, obstacle_slack_m=slack_m)
+            try:
+                for pull_world, pull_m in pull_moves(approach_world):
+                    back = TcpPose(grasp.position_m + pull_world * pull_m, grasp.quaternion_xyzw)
+                    path, reason = self.mover.straight(checker, self.mover.current_q(), back, steps=steps)
+                    if path is not None:
+                        return path, ""
+                    why = why or reason
+            finally:
+                checker.close()
+        return None, why
 
     def _mark(self, target: Target, stage: str) -> None:
         """Add the simulated time since the last mark to ``stage`` in the fruit's record."""
@@ -779,11 +816,12 @@ class Episode:
         return sum(1 for forces in contacts.values() if sum(forces.values()) > TOUCH_N)
 
     def _body_near(self, centre_m: np.ndarray) -> int | None:
-        """The body at the point perception measured (a ray pick: the robot knows where it reaches)."""
-        hits = p.rayTest(centre_m + np.array([-0.2, 0.0, 0.0]), centre_m, physicsClientId=self.client)
-        for hit in hits:
-            if hit[0] >= 0 and hit[0] in self.scene.fruit_body_ids():
-                return hit[0]
+        """The body at the point perception measured (ray picks, :meth:`Scene.fruit_body_at`: the robot
+        knows where it reaches). A single ray from the robot's side once met a neighbour hanging in front
+        (2 apple seeds, 1 fruit of 80: its pull-back then counted the held fruit as wood)."""
+        body = self.scene.fruit_body_at(centre_m)
+        if body is not None:
+            return body
         fruit = self._truth_of(centre_m)
         return None if fruit is None else fruit.body_id
 

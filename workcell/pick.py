@@ -39,6 +39,8 @@ OPEN_HAND_REACH_M = 0.085
 TWIST_RAD = np.pi / 2
 """Apple detachment: the wrist turns this much while pulling back (pull-and-twist, as pickers do)."""
 PULL_BACK_M = 0.10
+PULL_MIN_BACKWARD = 0.3
+"""A pull other than straight back must lead at least this much back out along the approach (a cosine)."""
 APPROACH_SPEED_SCALE = 0.5
 """Fraction of the joint speed limits for the straight approach into the canopy."""
 DETACH_SPEED_SCALE = 1.0
@@ -124,10 +126,11 @@ class Mover:
         self._tcp_in_flange: np.ndarray | None = None
 
     def checker(self, allowed: tuple[int, ...] = (), target: TargetAllowance | None = None,
-                margin_m: float = 0.0) -> CollisionChecker:
+                margin_m: float = 0.0, obstacle_slack_m: float = 0.0) -> CollisionChecker:
         """A collision checker for the world as it is now (the hand's current shape is copied)."""
         return CollisionChecker(self.sim.client, self.robot, self.obstacle_ids(), self.disabled_pairs,
-                                allowed, margin_m=margin_m, target=target, world=self.world)
+                                allowed, margin_m=margin_m, target=target, world=self.world,
+                                obstacle_slack_m=obstacle_slack_m)
 
     def ik(self, checker: CollisionChecker, pose: TcpPose, seeds: list[np.ndarray]):
         """A verified, collision-free q for ``pose``: closed-form UR solutions first, then ``seeds``."""
@@ -147,10 +150,11 @@ class Mover:
         return None
 
     def goal_set(self, checker: CollisionChecker, pose: TcpPose, goal_q: np.ndarray,
-                 accept: Callable[[np.ndarray], bool] | None = None) -> np.ndarray:
+                 accept: Callable[[np.ndarray], bool] | None = None, **kw) -> np.ndarray:
         """``goal_q`` and up to three more verified solutions of ``pose`` at other lift heights (the lift
         makes the arm redundant), on the working branch and accepted by ``accept``; (K, dof). A planner
-        that cannot connect to one solution often reaches a neighbour a few centimetres of lift away."""
+        that cannot connect to one solution often reaches a neighbour a few centimetres of lift away.
+        ``kw``: :func:`planning.goal_set.build_goal_set`'s ``offsets_m`` and ``max_goals``."""
         reference = self.working_reference()
 
         def on_branch(q: np.ndarray) -> bool:
@@ -158,7 +162,7 @@ class Mover:
 
         with self.clock.timed("planning"), checker.session():
             return build_goal_set(goal_q, lambda lift: self.analytic_seeds(pose, reference, lift_m=lift),
-                                  checker.is_valid, checker.lower, checker.upper, accept=on_branch).goals_q
+                                  checker.is_valid, checker.lower, checker.upper, accept=on_branch, **kw).goals_q
 
     def working_reference(self) -> np.ndarray:
         """The arm posture family every working pose should stay near: the "ready" keyframe's elbow and
@@ -291,6 +295,22 @@ class Mover:
                 return None, "cartesian: the arm would flip between waypoints"
             waypoints.append(res.q)
         return np.stack(waypoints), ""
+
+
+def pull_moves(approach_world: np.ndarray) -> list[tuple[np.ndarray, float]]:
+    """(unit direction, length) of the detaching pull, the preferred first: back along the approach, full
+    length then half; then tilted down, then straight down, where those lead out of the canopy rather than
+    into it (the closed fingers around the fruit can meet its spur or a neighbour on the way the open hand
+    came in: of 19 apple fruit on 20 seeds whose every attempt met a blocked line, 9 first had a blocked
+    pull-back)."""
+    back = -np.asarray(approach_world, dtype=float) / np.linalg.norm(approach_world)
+    down = np.array([0.0, 0.0, -1.0])
+    tilted = (back + down) / max(np.linalg.norm(back + down), 1e-9)
+    moves = [(back, PULL_BACK_M), (back, 0.5 * PULL_BACK_M)]
+    for d in (tilted, down):
+        if float(d @ back) >= PULL_MIN_BACKWARD:
+            moves += [(d, PULL_BACK_M), (d, 0.5 * PULL_BACK_M)]
+    return moves
 
 
 def candidate_approaches(centre_m: np.ndarray, radius_m: float, free_directions) -> list[ApproachPoses]:

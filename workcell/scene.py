@@ -118,6 +118,18 @@ class Scene:
         """Bodies of the fruit still in the world (not yet carried off by a bin's conveyor)."""
         return tuple(f.body_id for f in self.fruits if not f.stowed)
 
+    def fruit_body_at(self, point_m: np.ndarray, reach_m: float = 0.2) -> int | None:
+        """The fruit body around ``point_m`` (a point inside a fruit, as perception measures its centre),
+        by ray picks: rays come in to the point along the six axis directions from ``reach_m`` out, and
+        the fruit surface hit nearest the point is the one around it (a ray's first hit may be a
+        neighbour hanging in front). None when no ray meets a fruit."""
+        point = np.asarray(point_m, dtype=float)
+        starts = [point + reach_m * d for d in np.vstack([np.eye(3), -np.eye(3)])]
+        hits = p.rayTestBatch(starts, [point] * len(starts), physicsClientId=self.client)
+        fruit_ids = set(self.fruit_body_ids())
+        on_fruit = [(1.0 - hit[2], hit[0]) for hit in hits if hit[0] in fruit_ids]
+        return min(on_fruit)[1] if on_fruit else None
+
     def obstacle_body_ids(self) -> tuple[int, ...]:
         """Bodies the robot must not hit: ground, wood (and leaves when they collide), bins."""
         ids = [self.ground_id]
