@@ -118,3 +118,34 @@ def test_ci_episode_of_each_shipped_scenario(scenario, tmp_path):
     assert summary["fruits"] >= 20
     assert summary["success_rate_reachable"] >= 0.75, summary
     assert summary["damage_rate"] <= 0.1, summary
+
+
+def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
+    """Apple seed 12: the survey misses fruit deep in the canopy at the side edges; the wrist camera's
+    views from the aisle (looking across) add real fruit the survey did not have, and nothing else."""
+    import numpy as np
+
+    from workcell.episode import MATCH_RADIUS_M, Episode
+    from workcell.scenario import load_scenario
+
+    with Episode(load_scenario("apple"), 12) as episode:
+        episode.reset()
+        surveyed = episode.survey()
+        episode._survey_cache = list(surveyed)
+        start_q = episode.robot.arm_q().copy()
+        added = episode.sweep()
+        new = episode._survey_cache[len(surveyed):]
+        assert added == len(new) >= 1
+        assert np.max(np.abs(episode.robot.arm_q() - start_q)) > 0.1  # the arm went to the views
+        section = episode.scenario.episode.working_section
+
+        def nearest(q):  # scoring only: the true fruit nearest a percept
+            c = np.asarray(q.measurement.centre_world_m)
+            return min(episode.scene.fruits, key=lambda f: float(np.linalg.norm(f.position_m() - c))), c
+
+        before = {nearest(q)[0].id for q in surveyed}
+        for q in new:
+            fruit, centre = nearest(q)
+            assert np.linalg.norm(fruit.position_m() - centre) < 0.015
+            assert fruit.id not in before and section.contains(centre, -0.05)
+            assert all(np.linalg.norm(centre - np.asarray(k.measurement.centre_world_m)) > MATCH_RADIUS_M for k in surveyed)

@@ -23,6 +23,7 @@ from workcell.perception_setup import (
     species_priors,
     survey,
     survey_views,
+    sweep_poses,
 )
 from workcell.scenario import load_scenario
 from workcell.scene import build
@@ -72,6 +73,26 @@ def test_survey_sees_every_fruit_once_and_sizes_it(built):
     assert np.median(errors) < 1.5e-3
     # survey() is the same list without the per-camera detail.
     assert len(survey(client, scenario, renderer, priors, settings)) == len(percepts)
+
+
+def test_sweep_views_stand_in_the_aisle_and_look_into_the_working_section(built):
+    """Two columns of views in front of the section, rows covering its height, each looking into the
+    canopy and across it (its optical axis meets the section's face within the section, on the far side)."""
+    _, scenario, _, _ = built
+    section = scenario.episode.working_section
+    lo, hi = np.asarray(section.min_m), np.asarray(section.max_m)
+    views = sweep_poses(scenario)
+    rows = sorted({round(float(v[2, 3]), 6) for v in views})
+    assert len(views) == 2 * len(rows) >= 4
+    assert rows[0] > lo[2] and rows[-1] < hi[2] and rows[1] - rows[0] <= 0.8 + 1e-9
+    for view in views:
+        eye, axis = view[:3, 3], view[:3, 2]
+        assert eye[0] < lo[0] and lo[1] < eye[1] < hi[1]  # in the aisle, in front of the section
+        assert axis[0] > 0.7 and abs(axis[2]) < 1e-9  # into the canopy, level
+        hit = eye + axis * (lo[0] - eye[0]) / axis[0]
+        assert lo[1] < hit[1] < hi[1]
+        assert np.sign(axis[1]) == -np.sign(eye[1] - 0.5 * (lo[1] + hi[1]))  # across, to the other side
+        np.testing.assert_allclose(view[:3, :3].T @ view[:3, :3], np.eye(3), atol=1e-9)
 
 
 def test_merge_keeps_the_better_view_and_distinct_fruit(built):

@@ -28,9 +28,9 @@ from planning.pybullet_checker import TargetAllowance
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
 from workcell.bins import RackBin
 from workcell.contact_monitor import ContactMonitor
-from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose
+from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose, quaternion_from_rotation
 from workcell.metrics import FruitRecord, summarize
-from workcell.perception_setup import perception_settings, species_priors, survey
+from workcell.perception_setup import perception_settings, species_priors, survey, sweep_poses
 from workcell.pick import (
     APPROACH_SPEED_SCALE,
     DETACH_SPEED_SCALE,
@@ -73,6 +73,10 @@ ALTERNATIVE_LIFTS_M = lift_offsets_m(span_m=0.3, step_m=0.05)[1:]
 PULL_CLEARANCE_M = 0.002
 """Where every detaching pull is blocked at the planning clearance, the pulls are tried keeping only this
 much from the real wood and fruit (checked at 12 waypoints, not 6)."""
+SWEEP_VISIBLE_MIN = 0.25
+"""The sweep's views stand back in the aisle, clear of the fingers' close-up fragments: a fruit a quarter
+seen there joins the work list (the wrist camera re-measures it up close before the grasp). Fruit the
+platform missed are deep in the canopy: of 4 such fruit the sweep saw on 2 apple seeds, 3 were 17-43 % visible."""
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
@@ -203,6 +207,7 @@ class Episode:
         self.records: dict[str, FruitRecord] = {}
         self.handled_centres: list[np.ndarray] = []
         self._survey_cache: list[Percept] | None = None
+        self._swept = not self.scenario.episode.wrist_sweep  # the wrist camera's sweep, once an episode
         self.current: Target | None = None
         self._in_flight: list[Target] = []
         self._last_wrist_frame: Frame | None = None
@@ -277,6 +282,42 @@ class Episode:
         section = self.scenario.episode.working_section
         return [q for q in percepts if section.contains(np.asarray(q.measurement.centre_world_m), -0.05)]
 
+    def sweep(self) -> int:
+        """The wrist camera looks into the canopy from each of ``sweep_poses`` (the nearest next), and
+        the fruit it sees well that nobody handled join the work list (:meth:`_note_discoveries`); the
+        number that joined. Views the arm cannot reach or plan to are skipped."""
+        before = len(self._survey_cache or [])
+        camera_link = self.robot.spec.wrist_camera_link
+        tcp_in_camera = (np.linalg.inv(self.robot.world_from_link(camera_link))
+                         @ self.robot.world_from_link(self.robot.spec.tcp_link))  # the camera is fixed on the palm
+        views = sweep_poses(self.scenario)
+        if self.hand.configuration != TRAVEL_CONFIGURATION:
+            self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
+        while views:
+            here = self.robot.world_from_link(camera_link)[:3, 3]
+            view = min(views, key=lambda v: float(np.linalg.norm(v[:3, 3] - here)))
+            views = [v for v in views if v is not view]
+            goal = view @ tcp_in_camera
+            pose = TcpPose(goal[:3, 3], quaternion_from_rotation(goal[:3, :3]))
+            checker = self.mover.checker(allowed=self._fruit_touching_robot())
+            try:
+                res = self.mover.ik(checker, pose, [self.mover.current_q(), *self._ik_seeds()])
+                move = self.mover.plan_to(checker, res.q) if res.ok else None
+            finally:
+                checker.close()
+            if move is None or not move.ok:
+                log.debug("sweep: view at %s skipped (%s)", np.round(view[:3, 3], 2),
+                          "no IK" if move is None else move.reason)
+                continue
+            with self.clock.timed("perception"):
+                frame = capture(self.client, self.wrist_camera, self.robot.world_from_link(camera_link), self.renderer)
+                self._last_wrist_frame = frame
+                percepts = perceive_frame(frame, self.priors, self.settings)
+            self._note_discoveries(percepts, SWEEP_VISIBLE_MIN)
+        added = len(self._survey_cache or []) - before
+        log.info("sweep: %d fruit the platform cameras missed", added)
+        return added
+
     def look_closer(self, expected_centre_m: np.ndarray) -> Percept | None:
         """The wrist camera's view of the fruit expected at ``expected_centre_m`` (None if not seen)."""
         with self.clock.timed("perception"):
@@ -292,7 +333,7 @@ class Episode:
                 best, best_d = q, d
         return best
 
-    def _note_discoveries(self, percepts: list[Percept]) -> None:
+    def _note_discoveries(self, percepts: list[Percept], visible_min: float = DISCOVERY_VISIBLE_MIN) -> None:
         """Fruit the wrist camera sees up close that the platform cameras missed (behind leaves or other
         fruit from the platform) join the work list. Only whole, well-seen views in the working section:
         the fingers or a leaf edge in the close view must not send the arm after a fragment."""
@@ -301,7 +342,7 @@ class Episode:
         for q in percepts:
             m = q.measurement
             centre = np.asarray(m.centre_world_m)
-            if ("cut_by_border" in m.flags or m.visible_fraction < DISCOVERY_VISIBLE_MIN
+            if ("cut_by_border" in m.flags or m.visible_fraction < visible_min
                     or not section.contains(centre, -0.05)):
                 continue
             if all(np.linalg.norm(centre - c) > MATCH_RADIUS_M for c in known):
@@ -396,6 +437,10 @@ class Episode:
         candidates = self._unhandled(self._survey_cache or [])
         if not candidates:
             self._survey_cache = self.survey()
+            candidates = self._unhandled(self._survey_cache)
+        if not candidates and not self._swept:
+            self._swept = True
+            self.sweep()
             candidates = self._unhandled(self._survey_cache)
         if not candidates:
             return None

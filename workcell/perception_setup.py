@@ -25,7 +25,7 @@ from perception.types import Frame, SpeciesPrior
 log = logging.getLogger(__name__)
 
 __all__ = ["Survey", "perception_settings", "platform_camera", "platform_pose", "platform_poses",
-           "species_priors", "survey", "survey_views"]
+           "species_priors", "survey", "survey_views", "sweep_poses"]
 
 
 def species_priors(scenario) -> tuple[SpeciesPrior, ...]:
@@ -82,6 +82,46 @@ def platform_poses(scenario) -> list[np.ndarray]:
     up = np.asarray(cam.up_m, dtype=float)
     return [look_at(np.asarray(position, dtype=float), np.asarray(target, dtype=float), up)
             for position, target in cam.poses()]
+
+
+SWEEP_STANDOFF_M = 0.2
+"""The wrist camera's sweep views stand this far in front of the working section (in the aisle)."""
+SWEEP_ROW_SPACING_M = 0.8
+"""Largest height between sweep rows: the wrist camera (70 deg vertical) covers ~0.8 m of canopy at 0.6 m."""
+SWEEP_SIDE_FRACTION = 0.6
+"""Sweep columns stand at this fraction of the section's half-width left and right of its middle."""
+
+
+def sweep_poses(scenario) -> list[np.ndarray]:
+    """``world_from_camera`` of the wrist camera's sweep views: a grid in the aisle in front of the working
+    section (its face toward the platform), two columns by as many rows as its height needs, each looking
+    into the canopy and across it (the left column toward the right side's back edge, and the other way
+    round: fruit at a side edge are seen by the column across), nearest the ground first.
+
+    The platform mast looks across the wall from one side only; from the front and from the other side
+    the same canopy hides other fruit. On 6 apple scenes the survey missed 12 fruit and 6 such views saw
+    9 of them."""
+    section = scenario.episode.working_section
+    lo, hi = np.asarray(section.min_m, dtype=float), np.asarray(section.max_m, dtype=float)
+    centre, half = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    yaw = float(scenario.platform.yaw_rad)
+    facing = np.array([math.cos(yaw), math.sin(yaw), 0.0])  # the robot faces the canopy
+    lateral = np.array([-facing[1], facing[0], 0.0])
+    half_depth = abs(half[0] * facing[0]) + abs(half[1] * facing[1])
+    half_width = abs(half[0] * lateral[0]) + abs(half[1] * lateral[1])
+    rows = max(1, math.ceil(2 * half[2] / SWEEP_ROW_SPACING_M))
+    up = np.array([0.0, 0.0, 1.0])
+    poses = []
+    for k in range(rows):
+        z = lo[2] + (k + 0.5) * 2 * half[2] / rows
+        for side in (-1.0, 1.0):
+            offset = side * SWEEP_SIDE_FRACTION * half_width * lateral
+            eye = centre - (half_depth + SWEEP_STANDOFF_M) * facing + offset
+            eye[2] = z
+            target = centre + half_depth * facing - 0.5 * offset  # across, toward the other side's edge
+            target[2] = z
+            poses.append(look_at(eye, target, up))
+    return poses
 
 
 def platform_pose(scenario) -> np.ndarray:

@@ -502,6 +502,9 @@ class EpisodeConfig:
     """Grip force per finger (N)."""
     max_duration_s: float = _spec(600.0, gt=0.0)
     """Simulated time after which the episode stops."""
+    wrist_sweep: bool = True
+    """When the work list runs out: the wrist camera looks into the canopy from straight in front (a few
+    views), for fruit the platform cameras never saw."""
 
 
 @dataclass(frozen=True, kw_only=True)
