@@ -503,8 +503,8 @@ class EpisodeConfig:
     max_duration_s: float = _spec(600.0, gt=0.0)
     """Simulated time after which the episode stops."""
     wrist_sweep: bool = True
-    """When the work list runs out: the wrist camera looks into the canopy from straight in front (a few
-    views), for fruit the platform cameras never saw."""
+    """When the work list runs out: the wrist camera looks into the canopy from a few views in the aisle
+    in front of it, across to the other side, for fruit the platform cameras never saw."""
 
 
 @dataclass(frozen=True, kw_only=True)
