@@ -309,23 +309,14 @@ class Episode:
                 log.debug("sweep: view at %s skipped (%s)", np.round(view[:3, 3], 2),
                           "no IK" if move is None else move.reason)
                 continue
-            with self.clock.timed("perception"):
-                frame = capture(self.client, self.wrist_camera, self.robot.world_from_link(camera_link), self.renderer)
-                self._last_wrist_frame = frame
-                percepts = perceive_frame(frame, self.priors, self.settings)
-            self._note_discoveries(percepts, SWEEP_VISIBLE_MIN)
+            self._wrist_look(SWEEP_VISIBLE_MIN)
         added = len(self._survey_cache or []) - before
         log.info("sweep: %d fruit the platform cameras missed", added)
         return added
 
     def look_closer(self, expected_centre_m: np.ndarray) -> Percept | None:
         """The wrist camera's view of the fruit expected at ``expected_centre_m`` (None if not seen)."""
-        with self.clock.timed("perception"):
-            world_from_camera = self.robot.world_from_link(self.robot.spec.wrist_camera_link)
-            frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
-            self._last_wrist_frame = frame
-            percepts = perceive_frame(frame, self.priors, self.settings)
-        self._note_discoveries(percepts)
+        percepts = self._wrist_look(DISCOVERY_VISIBLE_MIN)
         best, best_d = None, MATCH_RADIUS_M
         for q in percepts:
             d = float(np.linalg.norm(np.asarray(q.measurement.centre_world_m) - expected_centre_m))
@@ -333,10 +324,22 @@ class Episode:
                 best, best_d = q, d
         return best
 
-    def _note_discoveries(self, percepts: list[Percept], visible_min: float = DISCOVERY_VISIBLE_MIN) -> None:
-        """Fruit the wrist camera sees up close that the platform cameras missed (behind leaves or other
-        fruit from the platform) join the work list. Only whole, well-seen views in the working section:
-        the fingers or a leaf edge in the close view must not send the arm after a fragment."""
+    def _wrist_look(self, visible_min: float) -> list[Percept]:
+        """Capture and perceive the wrist camera's view where the arm is now (kept as the last wrist
+        frame); fruit it sees at least ``visible_min`` that nobody handled join the work list."""
+        with self.clock.timed("perception"):
+            world_from_camera = self.robot.world_from_link(self.robot.spec.wrist_camera_link)
+            frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
+            self._last_wrist_frame = frame
+            percepts = perceive_frame(frame, self.priors, self.settings)
+        self._note_discoveries(percepts, visible_min)
+        return percepts
+
+    def _note_discoveries(self, percepts: list[Percept], visible_min: float) -> None:
+        """Fruit the wrist camera sees that the platform cameras missed (behind leaves or other fruit from
+        the platform) join the work list. Only views not cut by the border, at least ``visible_min`` seen
+        (up close ``DISCOVERY_VISIBLE_MIN``: the fingers or a leaf edge in the close view must not send the
+        arm after a fragment), in the working section."""
         section = self.scenario.episode.working_section
         known = [np.asarray(q.measurement.centre_world_m) for q in self._survey_cache or []] + list(self.handled_centres)
         for q in percepts:
@@ -507,15 +510,19 @@ class Episode:
                 # Blocked for the likely configuration: directions where another configuration the
                 # paper's loop would try has an open line come first (then the attempts that would only
                 # meet a blocked line cost no motion), the rest after.
-                def open_for_any(a, q) -> bool:
-                    return any(self._approach_is_open(checker, q, c, centre, m.diameter_m, a, allowance) for c in ranked)
+                def open_for(a, q, configurations) -> bool:
+                    return any(self._approach_is_open(checker, q, c, centre, m.diameter_m, a, allowance)
+                               for c in configurations)
 
-                blocked_lines.sort(key=lambda item: not open_for_any(*item))
-                if blocked_lines and not open_for_any(*blocked_lines[0]):
+                open_for_others = [open_for(a, q, ranked[1:]) for a, q in blocked_lines]  # each line once
+                blocked_lines = [line for _, line in sorted(zip(open_for_others, blocked_lines, strict=True),
+                                                            key=lambda pair: not pair[0])]
+                if blocked_lines and not any(open_for_others):
                     # Blocked for every configuration at these postures: the arm's posture at another lift
                     # height (or elbow branch) may keep the forearm or the wrist off the wood, a neighbour
                     # or the lift carriage on the line (another posture freed 2 of 10 such fruit traced).
-                    blocked_lines = self._other_postures(checker, blocked_lines, open_for_any) + blocked_lines
+                    blocked_lines = self._other_postures(
+                        checker, blocked_lines, lambda a, q: open_for(a, q, ranked)) + blocked_lines
                 for a, q in blocked_lines:
                     move = self.mover.plan_to(checker, q)
                     if move.ok:
