@@ -46,6 +46,10 @@ class MeasureSettings:
     equatorial_ratio_min: float | None = 0.85
     """Fitted equatorial axes more out of round than this are penalised (shipped fruit are 0.92-1.0; the
     line of sight's semi-axis is otherwise barely fixed by a visible cap). None: no such prior."""
+    fit_max_points: int = 160
+    """The shape fit uses an even subsample of at most this many surface points per fruit. Enough for a
+    fruit 0.4-1.2 m away (a few hundred pixels); up close (0.2 m, thousands of pixels) 1,500 halved the
+    diameter error (mean 0.17 -> 0.09 mm on 22 apples of seed 1, 0.18 m away), at ~10x the fit's cost."""
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
 
 
@@ -93,7 +97,8 @@ def measure_all(detections: list[Detection], frame: Frame, priors: tuple[Species
         np.repeat(hanging[None], len(fit_index), axis=0),
         np.array([[spheres[k].radius_m, spheres[k].radius_m,
                    spheres[k].radius_m * aspects[detections[keep[k]].species]] for k in fit_index]).reshape(-1, 3),
-        hanging=settings.hanging_fit, equatorial_ratio_min=settings.equatorial_ratio_min)
+        max_points=settings.fit_max_points, hanging=settings.hanging_fit,
+        equatorial_ratio_min=settings.equatorial_ratio_min)
     if cloud is None and fit_index:
         cloud = FrameCloud(frame, settings.free_space)
     for k, ell in zip(fit_index, ellipsoids, strict=True):

@@ -149,3 +149,24 @@ def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
             assert np.linalg.norm(fruit.position_m() - centre) < 0.015
             assert fruit.id not in before and section.contains(centre, -0.05)
             assert all(np.linalg.norm(centre - np.asarray(k.measurement.centre_world_m)) > MATCH_RADIUS_M for k in surveyed)
+
+
+def test_the_close_look_at_the_pre_grasp_pose_sees_the_whole_target():
+    """Apple seed 1: at the first targets' pre-grasp poses the wrist camera (tilted toward the grasp axis)
+    sees the target whole, not cut by the image border, and sizes it within half a millimetre (the truth
+    is for scoring only). With the camera parallel to the grasp axis 11 of 15 close looks on this seed
+    had the target cut by the bottom border and measured nothing."""
+    from workcell.episode import Episode
+    from workcell.scenario import load_scenario
+
+    measured = 0
+    with Episode(load_scenario("apple"), 1) as episode:
+        episode.reset()
+        for _ in range(4):
+            target = episode.next_target()
+            assert target is not None
+            closer = episode.look_closer(target.centre_m)  # a whole view of the target, or None
+            if target.fruit is not None and closer is not None:
+                assert abs(closer.measurement.diameter_m - target.fruit.true_diameter_m) < 5e-4
+                measured += 1
+    assert measured >= 3

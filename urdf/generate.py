@@ -112,6 +112,7 @@ SPREAD_EFFORT_NM = 3.0
 SPREAD_VELOCITY_RAD_S = 2.0
 TCP_OFFSET_M = 0.05  # grasp centre in front of the palm face (an apple's centre when it touches the palm)
 CAMERA_XYZ_M = (0.0, -0.082, 0.0)  # on the palm rim at -90 deg, lens in the palm-face plane
+CAMERA_RPY = (-0.21, 0.0, 0.0)
 CAMERA_SIZE_M = (0.030, 0.024, 0.025)
 CAMERA_MASS_KG = 0.03
 FLANGE_RADIUS_M = 0.0315
@@ -363,7 +364,7 @@ def _build_hand(b: _Builder) -> None:
     b.joint("tcp_joint", "fixed", "palm", "tcp", transform((0.0, 0.0, TCP_OFFSET_M)))
     camera = [Shape("box", CAMERA_SIZE_M, (0.0, 0.0, -CAMERA_SIZE_M[2] / 2))]
     b.link("wrist_camera_optical", camera, CAMERA_MASS_KG, "joint_black")
-    b.joint("wrist_camera_joint", "fixed", "palm", "wrist_camera_optical", transform(CAMERA_XYZ_M))
+    b.joint("wrist_camera_joint", "fixed", "palm", "wrist_camera_optical", transform(CAMERA_XYZ_M, CAMERA_RPY))
 
     kx, ky, kz = KNUCKLE_SIZE_M
     knuckle = [Shape("box", KNUCKLE_SIZE_M, (TRACK_RADIUS_M, 0.0, kz / 2))]

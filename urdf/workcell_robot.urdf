@@ -1023,7 +1023,7 @@
   <joint name="wrist_camera_joint" type="fixed">
     <parent link="palm"/>
     <child link="wrist_camera_optical"/>
-    <origin xyz="0 -0.082 0" rpy="0 0 0"/>
+    <origin xyz="0 -0.082 0" rpy="-0.21 0 0"/>
   </joint>
   <joint name="finger_1_spread_joint" type="revolute">
     <parent link="palm"/>

@@ -80,6 +80,11 @@ platform missed are deep in the canopy: of 4 such fruit the sweep saw on 2 apple
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
+SWEEP_CONFIGURATION = 1
+"""The hand's shape during the sweep: parallel pinch puts fingers 1 and 2 side by side opposite the thumb,
+68 degrees round the palm from the wrist camera (the travel shape has finger 2 30 degrees from it, across
+a fifth of the sweep's views)."""
+
 DISCOVERY_VISIBLE_MIN = 0.5
 """A fruit first seen by the wrist camera joins the work list when at least this much of it shows."""
 
@@ -200,6 +205,7 @@ class Episode:
         self.clock = StageClock()
         self.priors = species_priors(self.scenario)
         self.settings = perception_settings(self.scenario)
+        self.wrist_settings = perception_settings(self.scenario, close_up=True)
         self.wrist_camera = CameraModel.from_config(self.scenario.camera.wrist, "camera.wrist")
         self.planning_world = PlanningWorld.from_scene(self.scene, clearance_m=PLANNING_CLEARANCE_M)
         self.mover = Mover(self.robot, self.sim, self._obstacles, self.scenario.planner, self.rng, self.clock,
@@ -291,8 +297,8 @@ class Episode:
         tcp_in_camera = (np.linalg.inv(self.robot.world_from_link(camera_link))
                          @ self.robot.world_from_link(self.robot.spec.tcp_link))  # the camera is fixed on the palm
         views = sweep_poses(self.scenario)
-        if self.hand.configuration != TRAVEL_CONFIGURATION:
-            self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
+        if self.hand.configuration != SWEEP_CONFIGURATION:
+            self.hand.preshape(SWEEP_CONFIGURATION, self.sim)
         while views:
             here = self.robot.world_from_link(camera_link)[:3, 3]
             view = min(views, key=lambda v: float(np.linalg.norm(v[:3, 3] - here)))
@@ -331,7 +337,7 @@ class Episode:
             world_from_camera = self.robot.world_from_link(self.robot.spec.wrist_camera_link)
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
             self._last_wrist_frame = frame
-            percepts = perceive_frame(frame, self.priors, self.settings)
+            percepts = perceive_frame(frame, self.priors, self.wrist_settings)
         self._note_discoveries(percepts, visible_min)
         return percepts
 

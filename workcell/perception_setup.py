@@ -9,6 +9,7 @@ Only pixels reach estimation; nothing here reads simulator truth.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 from dataclasses import dataclass
@@ -23,6 +24,9 @@ from perception.pipeline import Percept, PerceptionSettings, perceive_frame, sam
 from perception.types import Frame, SpeciesPrior
 
 log = logging.getLogger(__name__)
+
+CLOSE_UP_FIT_POINTS = 1500
+"""Surface points per fruit for the wrist camera's shape fit (see ``MeasureSettings.fit_max_points``)."""
 
 __all__ = ["Survey", "perception_settings", "platform_camera", "platform_pose", "platform_poses",
            "species_priors", "survey", "survey_views", "sweep_poses"]
@@ -51,7 +55,7 @@ def _mass_line(species) -> tuple[float, float, float] | None:
     return float(model.intercept_kg), float(model.slope_kg_per_m), float(model.noise_kg)
 
 
-def perception_settings(scenario) -> PerceptionSettings:
+def perception_settings(scenario, close_up: bool = False) -> PerceptionSettings:
     """Free-space settings from the scenario and the hand: foliage that does not collide is pushable, not
     an obstacle; the hand's cylinder is its palm (68 mm: the straight fingers of the travel shape ride
     inside it on the 55 mm track). The planner then checks each approach with the hand's real preshape,
@@ -62,13 +66,19 @@ def perception_settings(scenario) -> PerceptionSettings:
     direction against its world model, so a wrongly free direction costs one planning attempt, while a
     wrongly blocked one can cost a reachable fruit. With the hidden-spur test on, citrus seed 2 had 7
     "no free direction" fruit instead of 3, and the fruit verdicts agreed less with the truth (92.5 %
-    against 95.5 % on 20 citrus seeds; per direction it agrees more: docs/perception.md)."""
+    against 95.5 % on 20 citrus seeds; per direction it agrees more: docs/perception.md).
+
+    ``close_up``: for the wrist camera, whose close look at the pre-grasp pose sees the target ~0.2 m
+    away in thousands of pixels: the shape fit takes ``CLOSE_UP_FIT_POINTS`` of them."""
     from urdf.generate import PALM_RADIUS_M
 
     leaves = scenario.orchard.leaves
     fs = FreeSpaceSettings(hand_radius_m=PALM_RADIUS_M, ignore_leaves=not leaves.collide,
                            leaf_colour_rgb=tuple(leaves.colour_rgb), hidden_spur=False)
-    return PerceptionSettings(measure=MeasureSettings(free_space=fs))
+    measure = MeasureSettings(free_space=fs)
+    if close_up:
+        measure = dataclasses.replace(measure, fit_max_points=CLOSE_UP_FIT_POINTS)
+    return PerceptionSettings(measure=measure)
 
 
 def platform_camera(scenario) -> CameraModel:
