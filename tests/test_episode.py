@@ -125,7 +125,7 @@ def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
     views from the aisle (looking across) add real fruit the survey did not have, and nothing else."""
     import numpy as np
 
-    from workcell.episode import MATCH_RADIUS_M, Episode
+    from workcell.episode import MATCH_RADIUS_M, SWEEP_CONFIGURATION, Episode
     from workcell.scenario import load_scenario
 
     with Episode(load_scenario("apple"), 12) as episode:
@@ -137,6 +137,7 @@ def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
         new = episode._survey_cache[len(surveyed):]
         assert added == len(new) >= 1
         assert np.max(np.abs(episode.robot.arm_q() - start_q)) > 0.1  # the arm went to the views
+        assert episode.hand.configuration == SWEEP_CONFIGURATION  # the fingers splayed out of the views
         section = episode.scenario.episode.working_section
 
         def nearest(q):  # scoring only: the true fruit nearest a percept

@@ -80,10 +80,12 @@ platform missed are deep in the canopy: of 4 such fruit the sweep saw on 2 apple
 MATCH_RADIUS_M = 0.04
 """A percept is the same fruit as another (or as a true fruit, when scoring) within this distance."""
 
-SWEEP_CONFIGURATION = 1
-"""The hand's shape during the sweep: parallel pinch puts fingers 1 and 2 side by side opposite the thumb,
-68 degrees round the palm from the wrist camera (the travel shape has finger 2 30 degrees from it, across
-a fifth of the sweep's views)."""
+SWEEP_CONFIGURATION = 2
+"""The hand's shape during the sweep: parallel envelop puts fingers 1 and 2 side by side opposite the
+thumb, 68 degrees round the palm from the wrist camera, and splays them out to the image's edges (the
+travel shape has finger 2 30 degrees from the camera, across a fifth of each view). Fruit the sweep saw
+from scratch on apple seeds 7 and 12: 28/30 in the travel shape, 31/30 in parallel pinch, 32/32 in this
+one (31/30 in the travel shape before the camera was tilted)."""
 
 DISCOVERY_VISIBLE_MIN = 0.5
 """A fruit first seen by the wrist camera joins the work list when at least this much of it shows."""
