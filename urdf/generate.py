@@ -112,7 +112,8 @@ SPREAD_EFFORT_NM = 3.0
 SPREAD_VELOCITY_RAD_S = 2.0
 TCP_OFFSET_M = 0.05  # grasp centre in front of the palm face (an apple's centre when it touches the palm)
 CAMERA_XYZ_M = (0.0, -0.082, 0.0)  # on the palm rim at -90 deg, lens in the palm-face plane
-CAMERA_RPY = (-0.21, 0.0, 0.0)
+CAMERA_RPY = (-0.21, 0.0, 0.0)  # turned 12 deg toward the grasp axis: the target at the pre-grasp pose (~0.18 m
+# ahead, 8.2 cm off a parallel camera's axis) was cut by the bottom border of the image; tilted, it is whole
 CAMERA_SIZE_M = (0.030, 0.024, 0.025)
 CAMERA_MASS_KG = 0.03
 FLANGE_RADIUS_M = 0.0315
