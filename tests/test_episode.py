@@ -121,14 +121,15 @@ def test_ci_episode_of_each_shipped_scenario(scenario, tmp_path):
 
 
 def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
-    """Apple seed 12: the survey misses fruit deep in the canopy at the side edges; the wrist camera's
-    views from the aisle (looking across) add real fruit the survey did not have, and nothing else."""
+    """Apple seed 2: the survey misses fruit deep in the canopy; the wrist camera's views from the aisle
+    (looking across) add real fruit the survey did not have, and nothing else. (Seed 12, used before the
+    wrist camera was tilted, now has every fruit the sweep sees in the survey already.)"""
     import numpy as np
 
     from workcell.episode import MATCH_RADIUS_M, SWEEP_CONFIGURATION, Episode
     from workcell.scenario import load_scenario
 
-    with Episode(load_scenario("apple"), 12) as episode:
+    with Episode(load_scenario("apple"), 2) as episode:
         episode.reset()
         surveyed = episode.survey()
         episode._survey_cache = list(surveyed)
