@@ -156,8 +156,8 @@ def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
 def test_the_close_look_at_the_pre_grasp_pose_sees_the_whole_target():
     """Apple seed 1: at the first targets' pre-grasp poses the wrist camera (tilted toward the grasp axis)
     sees the target whole, not cut by the image border, and sizes it within half a millimetre (the truth
-    is for scoring only). With the camera parallel to the grasp axis 11 of 15 close looks on this seed
-    had the target cut by the bottom border and measured nothing."""
+    is for scoring only). With the camera parallel to the grasp axis, 12 of 15 close looks on this seed
+    measured nothing (9 with the target cut by the bottom border, 3 without it in view)."""
     from workcell.episode import Episode
     from workcell.scenario import load_scenario
 
