@@ -155,3 +155,14 @@ def test_envelop_between_the_must_show_sizes_and_over_the_fruit_mass_range(diame
     assert result.slip_m < 0.01
     assert all(len(v) >= 2 for v in result.phalanges_touching().values()), result.phalanges_touching()
     assert result.stable
+
+
+def test_the_release_swing_moves_fingers_1_and_2_well_away_from_every_configuration():
+    """A fruit wedged in the open hand over a bin is freed by swinging fingers 1 and 2 round the track."""
+    from workcell.hand import CONFIGURATIONS, FINGER_POSITIONS_DEG, release_configuration
+
+    for number, spec in CONFIGURATIONS.items():
+        swing = CONFIGURATIONS[release_configuration(number)]
+        here, there = FINGER_POSITIONS_DEG[spec.finger_position], FINGER_POSITIONS_DEG[swing.finger_position]
+        moves_deg = [abs(a - b) for a, b in zip(here, there, strict=True)]
+        assert min(moves_deg) >= 60.0 and sum(moves_deg) >= 180.0, (number, swing.number, moves_deg)

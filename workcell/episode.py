@@ -29,6 +29,7 @@ from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
 from workcell.bins import RackBin
 from workcell.contact_monitor import ContactMonitor
 from workcell.grasp_poses import TcpPose, drop_pose, grasp_pose, quaternion_from_rotation
+from workcell.hand import release_configuration
 from workcell.metrics import FruitRecord, summarize
 from workcell.perception_setup import perception_settings, species_priors, survey, sweep_poses
 from workcell.pick import (
@@ -56,6 +57,8 @@ RELEASE_S = 0.25
 """Time the fingers get to open over a bin."""
 RELEASE_WAIT_S = 0.4
 """Then at most this long for the fruit to leave the open hand (it rolls off the thumb)."""
+RELEASE_SWING_S = 1.0
+"""At most this long for fingers 1 and 2 to swing round the track when a fruit stays in the open hand."""
 TOUCH_N = 0.2
 """A tactile reading above this normal force is a touch."""
 LANDING_S = 0.3
@@ -840,7 +843,12 @@ class Episode:
 
         # The arm moves on while the fruit falls (see land()), but not while it still rolls off the thumb:
         # an arm swinging away then flings it past the bin.
-        self.sim.run_for(RELEASE_WAIT_S, until=hand_empty)
+        if not self.sim.run_for(RELEASE_WAIT_S, until=hand_empty) and self._fingers_touching() > 0:
+            # Still felt after the wait: wedged between the open distal phalanges (centripetal pinch, small
+            # apples). Swinging fingers 1 and 2 round the track away from the thumb frees it; else the arm
+            # carried it on to the next fruit and closed on it there.
+            self.hand.preshape(release_configuration(self.hand.configuration), self.sim, timeout_s=RELEASE_SWING_S)
+            self.sim.run_for(RELEASE_WAIT_S, until=hand_empty)
         return MoveResult(True)
 
     def _settle(self, duration_s: float) -> None:

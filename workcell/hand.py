@@ -583,6 +583,19 @@ def _spec(configuration: int) -> ConfigurationSpec:
         raise ValueError(f"configuration must be 1-6, got {configuration!r}") from None
 
 
+def release_configuration(configuration: int) -> int:
+    """The configuration to swing the open hand to when a fruit stays wedged in it after a release: the
+    track position of fingers 1 and 2 farthest (summed angle) from ``configuration``'s, its envelop
+    shape where it has one (the proximal phalanges splay out too)."""
+    here = FINGER_POSITIONS_DEG[_spec(configuration).finger_position]
+
+    def travel_deg(spec: ConfigurationSpec) -> float:
+        there = FINGER_POSITIONS_DEG[spec.finger_position]
+        return sum(abs(a - b) for a, b in zip(here, there, strict=True))
+
+    return max(CONFIGURATIONS.values(), key=lambda s: (travel_deg(s), s.mode == ENVELOP, -s.number)).number
+
+
 def contact_list(contacts: Mapping[int, Mapping[str, float]], threshold_n: float = 0.05) -> list[PhalanxContact]:
     """The phalanges touching with more than ``threshold_n``, as records."""
     return [PhalanxContact(f, ph, float(force)) for f, per in contacts.items() for ph, force in per.items()
