@@ -157,12 +157,21 @@ def test_envelop_between_the_must_show_sizes_and_over_the_fruit_mass_range(diame
     assert result.stable
 
 
-def test_the_release_swing_moves_fingers_1_and_2_well_away_from_every_configuration():
-    """A fruit wedged in the open hand over a bin is freed by swinging fingers 1 and 2 round the track."""
-    from workcell.hand import CONFIGURATIONS, FINGER_POSITIONS_DEG, release_configuration
+def test_a_fruit_wedged_in_the_open_hand_is_let_go_in_a_wider_open_shape():
+    """The release shape splays the proximal phalanges out (envelop) and differs from the grasp's."""
+    import pybullet as p
 
-    for number, spec in CONFIGURATIONS.items():
-        swing = CONFIGURATIONS[release_configuration(number)]
-        here, there = FINGER_POSITIONS_DEG[spec.finger_position], FINGER_POSITIONS_DEG[swing.finger_position]
-        moves_deg = [abs(a - b) for a, b in zip(here, there, strict=True)]
-        assert min(moves_deg) >= 60.0 and sum(moves_deg) >= 180.0, (number, swing.number, moves_deg)
+    from workcell.hand import CONFIGURATIONS, ENVELOP, release_configuration
+    from workcell.robot import Robot
+
+    client = p.connect(p.DIRECT)
+    try:
+        hand = Robot(client).hand
+        for number in CONFIGURATIONS:
+            wider = release_configuration(number)
+            assert wider != number and CONFIGURATIONS[wider].mode == ENVELOP, (number, wider)
+            proximal = [hand._joints[f][0] for f in (1, 2, 3)]
+            assert all(hand.preshape_q(wider)[j] <= hand.preshape_q(number)[j] for j in proximal), (number, wider)
+        assert release_configuration(3) == 4  # the centripetal pinch opens to the centripetal envelop
+    finally:
+        p.disconnect(physicsClientId=client)

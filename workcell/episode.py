@@ -58,7 +58,7 @@ RELEASE_S = 0.25
 RELEASE_WAIT_S = 0.4
 """Then at most this long for the fruit to leave the open hand (it rolls off the thumb)."""
 RELEASE_SWING_S = 1.0
-"""At most this long for fingers 1 and 2 to swing round the track when a fruit stays in the open hand."""
+"""At most this long for the hand to open wider when a fruit stays in it after a release."""
 TOUCH_N = 0.2
 """A tactile reading above this normal force is a touch."""
 LANDING_S = 0.3
@@ -73,6 +73,9 @@ ALTERNATIVE_DIRECTIONS = 6
 """Blocked approach directions (the most open first) searched for another arm posture with an open line."""
 ALTERNATIVE_LIFTS_M = lift_offsets_m(span_m=0.3, step_m=0.05)[1:]
 """Lift offsets tried for another posture of a pre-grasp pose whose straight approach is blocked."""
+TWIST_CHECK_STEP_RAD = 0.05
+"""The twisting pull is checked at states this far apart in any joint (the wrist camera, 8.2 cm off the
+axis, moves 4 mm a step)."""
 PULL_CLEARANCE_M = 0.002
 """Where every detaching pull is blocked at the planning clearance, the pulls are tried keeping only this
 much from the real wood and fruit (checked at 12 waypoints, not 6)."""
@@ -495,6 +498,10 @@ class Episode:
         # No contact with the target on the way to the pre-grasp pose: a path that grazes it there pushes
         # it off its stem (the fingers sweep sideways past it). Only the straight approach may touch it.
         checker = self.mover.checker(allowed=self._fruit_touching_robot())
+        # The fingers are still swinging to the travel shape when the reach starts (the preshape after a
+        # release finishes on the way): checked with the shape they would have arrived at the canopy in,
+        # the path from the bins let a finger still in the last grasp's place sweep a neighbour off.
+        checker.set_hand_q(self.hand.preshape_q(TRAVEL_CONFIGURATION))
         allowance = self._target_allowance(fruit_body, centre, m.diameter_m / 2)
         try:
             # The most open direction first; the first whose pre-grasp pose has a verified IK solution, a
@@ -565,7 +572,8 @@ class Episode:
                           diameter_m: float, approach, allowance: TargetAllowance | None) -> bool:
         """Whether the hand, preshaped for ``configuration`` at the pre-grasp posture, has a collision-free
         straight line to the grasp pose, touching only the target (``allowance``). Checked with that hand
-        shape; the checker's hand and allowance are put back after."""
+        shape; the checker's hand (to the travel shape the reach is checked with) and allowance are put
+        back after."""
         checker.set_hand_q(self.hand.preshape_q(configuration))
         saved, checker.target = checker.target, allowance
         saved_allowed = checker.allowed_body_ids
@@ -580,7 +588,7 @@ class Episode:
         finally:
             checker.target = saved
             checker.allowed_body_ids = saved_allowed
-            checker.sync_hand()
+            checker.set_hand_q(self.hand.preshape_q(TRAVEL_CONFIGURATION))
 
     def _look(self, target: Target) -> bool:
         """The wrist camera's close look replaces the fruit's size and centre when it is the better view
@@ -649,15 +657,13 @@ class Episode:
         fruit = self.scene.fruit_of_body(fruit_body) if fruit_body is not None else None
         clip = fruit is not None and fruit.detach_method == "clip"
         path, why = self._pull_path(grasp, chosen.approach_world,
-                                    ((fruit_body,) if fruit_body is not None else ()) + self._neighbours_of(centre))
+                                    ((fruit_body,) if fruit_body is not None else ()) + self._neighbours_of(centre),
+                                    twists_rad=() if clip else (TWIST_RAD, -TWIST_RAD, TWIST_RAD / 2, -TWIST_RAD / 2))
         if path is None:  # planned before the stem is cut: a blocked pull-back leaves the fruit on its stem
             self.hand.open(self.sim)
             return AttemptResult(configuration, False, "detach", why)
         if clip and fruit.attached:
             self.scene.clip(fruit.id)  # the clipper on the hand cuts the stem while the fingers hold
-        if not clip:
-            path = path.copy()
-            path[:, 6] += np.linspace(0.0, TWIST_RAD, len(path))
         self.mover.execute(path, velocity_scale=DETACH_SPEED_SCALE)
         load_n = self._settle_and_weigh(tare)
         if self._fingers_touching() < 2:
@@ -685,17 +691,22 @@ class Episode:
         placed = self._place(grade, fruit_body, fruit_in_tcp, radius)
         self._mark(target, "place")
         if not placed.ok:
-            self.hand.open(self.sim)
+            self._let_go(fruit_body)  # it drops here; wedged in the hand, the next grasp closed on it
             return AttemptResult(configuration, False, "place", placed.reason)
         target.released_at_s = self.sim.sim_time_s
         return AttemptResult(configuration, True, "done")
 
-    def _pull_path(self, grasp: TcpPose, approach_world: np.ndarray, allowed: tuple[int, ...]):
-        """Joint waypoints of the detaching pull from the grasp (``pull_moves``, the preferred first), or
-        None and why. Where every pull is blocked at the planning clearance, the pulls are tried again
+    def _pull_path(self, grasp: TcpPose, approach_world: np.ndarray, allowed: tuple[int, ...],
+                   twists_rad: tuple[float, ...] = (0.0,)):
+        """Joint waypoints of the detaching pull from the grasp (``pull_moves``, the preferred first), the
+        wrist turning by the first of ``twists_rad`` whose swept states are clear (else none), or None
+        and why. Where every pull is blocked at the planning clearance, the pulls are tried again
         closer to the wood (``PULL_CLEARANCE_M``, finer steps): the closed fingers around a fruit hanging
         beside its spur often cannot keep the full clearance from it on the way out (of 6 apple fruit traced
-        whose every pull was blocked so, 3 were then picked)."""
+        whose every pull was blocked so, 3 were then picked).
+
+        The twist is checked too: the wrist camera on the palm rim, 8.2 cm off the axis, sweeps round
+        with it (unchecked, on apple seed 1 it struck a neighbour at 124 N and knocked it off its stem)."""
         why = ""
         clearance_m = self.mover.world.clearance_m if self.mover.world is not None else 0.0
         for slack_m, steps in ((0.0, 6), (max(0.0, clearance_m - PULL_CLEARANCE_M), 12)):
@@ -704,9 +715,16 @@ class Episode:
                 for pull_world, pull_m in pull_moves(approach_world):
                     back = TcpPose(grasp.position_m + pull_world * pull_m, grasp.quaternion_xyzw)
                     path, reason = self.mover.straight(checker, self.mover.current_q(), back, steps=steps)
-                    if path is not None:
-                        return path, ""
-                    why = why or reason
+                    if path is None:
+                        why = why or reason
+                        continue
+                    for twist_rad in twists_rad:
+                        twisted = path.copy()
+                        twisted[:, 6] += np.linspace(0.0, twist_rad, len(path))
+                        with self.clock.timed("planning"), checker.session():
+                            if twist_rad == 0.0 or all(checker.is_valid(q) for q in densified(twisted, TWIST_CHECK_STEP_RAD)):
+                                return twisted, ""
+                    return path, ""  # the pull itself is clear: no twist
             finally:
                 checker.close()
         return None, why
@@ -835,21 +853,26 @@ class Episode:
             return move
         if self._fingers_touching() < 2:
             return MoveResult(False, "the fruit was lost on the way to the bin")
-        self.hand.open(self.sim, timeout_s=RELEASE_S)
+        self._let_go(fruit_body, timeout_s=RELEASE_S)
+        return MoveResult(True)
+
+    def _let_go(self, fruit_body: int | None, timeout_s: float = 1.0) -> None:
+        """Open the hand and wait (at most ``RELEASE_WAIT_S``) until no phalanx and no palm feels the fruit.
+
+        Over a bin the arm moves on while the fruit falls (see :meth:`land`), but not while it still
+        rolls off the thumb: an arm swinging away then flings it past the bin. A fruit still felt after
+        the wait is wedged between the open distal phalanges (centripetal pinch, small apples): the hand
+        opens wider, its proximal phalanges splayed out (``release_configuration``), which frees it.
+        Left there, it went with the arm to the next fruit, where the hand closed on it again."""
+        self.hand.open(self.sim, timeout_s=timeout_s)
 
         def hand_empty() -> bool:  # tactile: no phalanx and no palm contact left
             return self._fingers_touching() == 0 and (
                 fruit_body is None or self.hand.palm_contact_n(fruit_body) < TOUCH_N)
 
-        # The arm moves on while the fruit falls (see land()), but not while it still rolls off the thumb:
-        # an arm swinging away then flings it past the bin.
         if not self.sim.run_for(RELEASE_WAIT_S, until=hand_empty) and self._fingers_touching() > 0:
-            # Still felt after the wait: wedged between the open distal phalanges (centripetal pinch, small
-            # apples). Swinging fingers 1 and 2 round the track away from the thumb frees it; else the arm
-            # carried it on to the next fruit and closed on it there.
             self.hand.preshape(release_configuration(self.hand.configuration), self.sim, timeout_s=RELEASE_SWING_S)
             self.sim.run_for(RELEASE_WAIT_S, until=hand_empty)
-        return MoveResult(True)
 
     def _settle(self, duration_s: float) -> None:
         from workcell.motion import hold
@@ -993,6 +1016,17 @@ class Episode:
             renderer=self.renderer.name, false_positives=self.false_positive_count,
             tcp_tracking_error_m_max=max(errors) if errors else None, events=self.events,
         )
+
+
+def densified(path_q: np.ndarray, max_step: float) -> np.ndarray:
+    """``path_q`` with states put in between its waypoints so that no joint moves more than ``max_step``
+    from one to the next (the straight segments between them are what the servos follow)."""
+    path_q = np.asarray(path_q, dtype=float)
+    states = [path_q[0]]
+    for a, b in zip(path_q[:-1], path_q[1:], strict=True):
+        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / max_step)))
+        states.extend(a + (b - a) * k / n for k in range(1, n + 1))
+    return np.stack(states)
 
 
 def run_episode(scenario: Scenario | str, seed: int, *, video_path=None, gui: bool = False,

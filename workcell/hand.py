@@ -584,16 +584,19 @@ def _spec(configuration: int) -> ConfigurationSpec:
 
 
 def release_configuration(configuration: int) -> int:
-    """The configuration to swing the open hand to when a fruit stays wedged in it after a release: the
-    track position of fingers 1 and 2 farthest (summed angle) from ``configuration``'s, its envelop
-    shape where it has one (the proximal phalanges splay out too)."""
+    """The shape to open the hand further to when a fruit stays wedged in it after a release: the
+    envelop configuration (its proximal phalanges splay out 0.3 rad, which widens the open fingertips by
+    some 6 cm) nearest on the track to ``configuration``'s fingers 1 and 2, other than itself. Swinging
+    fingers 1 and 2 round to the thumb's side instead (configuration 6) pressed a fruit lying between
+    the middle phalanges harder against the thumb."""
     here = FINGER_POSITIONS_DEG[_spec(configuration).finger_position]
 
     def travel_deg(spec: ConfigurationSpec) -> float:
         there = FINGER_POSITIONS_DEG[spec.finger_position]
         return sum(abs(a - b) for a, b in zip(here, there, strict=True))
 
-    return max(CONFIGURATIONS.values(), key=lambda s: (travel_deg(s), s.mode == ENVELOP, -s.number)).number
+    envelops = [s for s in CONFIGURATIONS.values() if s.mode == ENVELOP and s.number != int(configuration)]
+    return min(envelops, key=lambda s: (travel_deg(s), s.number)).number
 
 
 def contact_list(contacts: Mapping[int, Mapping[str, float]], threshold_n: float = 0.05) -> list[PhalanxContact]:
