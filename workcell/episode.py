@@ -697,7 +697,7 @@ class Episode:
         return AttemptResult(configuration, True, "done")
 
     def _pull_path(self, grasp: TcpPose, approach_world: np.ndarray, allowed: tuple[int, ...],
-                   twists_rad: tuple[float, ...] = (0.0,)):
+                   twists_rad: tuple[float, ...] = ()):
         """Joint waypoints of the detaching pull from the grasp (``pull_moves``, the preferred first), the
         wrist turning by the first of ``twists_rad`` whose swept states are clear (else none), or None
         and why. Where every pull is blocked at the planning clearance, the pulls are tried again
@@ -722,7 +722,7 @@ class Episode:
                         twisted = path.copy()
                         twisted[:, 6] += np.linspace(0.0, twist_rad, len(path))
                         with self.clock.timed("planning"), checker.session():
-                            if twist_rad == 0.0 or all(checker.is_valid(q) for q in densified(twisted, TWIST_CHECK_STEP_RAD)):
+                            if all(checker.is_valid(q) for q in densified(twisted, TWIST_CHECK_STEP_RAD)):
                                 return twisted, ""
                     return path, ""  # the pull itself is clear: no twist
             finally:
