@@ -54,13 +54,3 @@ def test_the_detaching_pull_leads_out_of_the_canopy():
         for d, _ in pull_moves(approach):
             assert np.linalg.norm(d) == pytest.approx(1.0)
             assert d @ back >= PULL_MIN_BACKWARD - 1e-12
-
-
-def test_a_densified_path_keeps_its_waypoints_and_moves_no_joint_more_than_the_step():
-    from workcell.episode import densified
-
-    path = np.array([[0.0] * 7, [0.0] * 6 + [math.pi / 2], [0.05, 0.3, 0, 0, 0, 0, math.pi / 2]])
-    states = densified(path, 0.05)
-    assert np.max(np.abs(np.diff(states, axis=0))) <= 0.05 + 1e-12
-    assert all(any(np.allclose(w, s) for s in states) for w in path)
-    assert np.allclose(states[0], path[0]) and np.allclose(states[-1], path[-1])

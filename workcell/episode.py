@@ -25,6 +25,7 @@ from perception.pipeline import Percept, perceive_frame, sees_past, view_quality
 from perception.types import Frame
 from planning.goal_set import lift_offsets_m
 from planning.pybullet_checker import TargetAllowance
+from planning.verify import recheck_path
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
 from workcell.bins import RackBin
 from workcell.contact_monitor import ContactMonitor
@@ -73,9 +74,10 @@ ALTERNATIVE_DIRECTIONS = 6
 """Blocked approach directions (the most open first) searched for another arm posture with an open line."""
 ALTERNATIVE_LIFTS_M = lift_offsets_m(span_m=0.3, step_m=0.05)[1:]
 """Lift offsets tried for another posture of a pre-grasp pose whose straight approach is blocked."""
-TWIST_CHECK_STEP_RAD = 0.05
-"""The twisting pull is checked at states this far apart in any joint (the wrist camera, 8.2 cm off the
-axis, moves 4 mm a step)."""
+TWIST_CHECK_STEP_M = 0.004
+"""The twisting pull is checked at states between which no point of the robot moves further than this
+(``planning.recheck_path`` with the checker's lever arms; the wrist camera, 8.2 cm off the axis, is
+such a point)."""
 PULL_CLEARANCE_M = 0.002
 """Where every detaching pull is blocked at the planning clearance, the pulls are tried keeping only this
 much from the real wood and fruit (checked at 12 waypoints, not 6)."""
@@ -718,11 +720,12 @@ class Episode:
                     if path is None:
                         why = why or reason
                         continue
+                    arms_m = checker.lever_arms_m() if twists_rad else None
                     for twist_rad in twists_rad:
                         twisted = path.copy()
                         twisted[:, 6] += np.linspace(0.0, twist_rad, len(path))
                         with self.clock.timed("planning"), checker.session():
-                            if all(checker.is_valid(q) for q in densified(twisted, TWIST_CHECK_STEP_RAD)):
+                            if recheck_path(twisted, checker.is_valid, arms_m, TWIST_CHECK_STEP_M).ok:
                                 return twisted, ""
                     return path, ""  # the pull itself is clear: no twist
             finally:
@@ -1016,17 +1019,6 @@ class Episode:
             renderer=self.renderer.name, false_positives=self.false_positive_count,
             tcp_tracking_error_m_max=max(errors) if errors else None, events=self.events,
         )
-
-
-def densified(path_q: np.ndarray, max_step: float) -> np.ndarray:
-    """``path_q`` with states put in between its waypoints so that no joint moves more than ``max_step``
-    from one to the next (the straight segments between them are what the servos follow)."""
-    path_q = np.asarray(path_q, dtype=float)
-    states = [path_q[0]]
-    for a, b in zip(path_q[:-1], path_q[1:], strict=True):
-        n = max(1, int(np.ceil(np.max(np.abs(b - a)) / max_step)))
-        states.extend(a + (b - a) * k / n for k in range(1, n + 1))
-    return np.stack(states)
 
 
 def run_episode(scenario: Scenario | str, seed: int, *, video_path=None, gui: bool = False,
