@@ -586,9 +586,9 @@ def _spec(configuration: int) -> ConfigurationSpec:
 def release_configuration(configuration: int) -> int:
     """The shape to open the hand further to when a fruit stays wedged in it after a release: the
     envelop configuration (its proximal phalanges splay out 0.3 rad: each fingertip of the 12.5 cm
-    fingers moves out 3.7 cm) nearest on the track to ``configuration``'s fingers 1 and 2, other than itself. Swinging
-    fingers 1 and 2 round to the thumb's side instead (configuration 6) pressed a fruit lying between
-    the middle phalanges harder against the thumb."""
+    fingers moves out 3.7 cm) nearest on the track to ``configuration``'s fingers 1 and 2, other than
+    itself. Swinging fingers 1 and 2 round to the thumb's side instead (configuration 6) pressed a
+    fruit lying between the middle phalanges harder against the thumb."""
     here = FINGER_POSITIONS_DEG[_spec(configuration).finger_position]
 
     def travel_deg(spec: ConfigurationSpec) -> float:
