@@ -5,7 +5,7 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 OUT    ?= out
 
-.PHONY: demo test lint sysdeps bench clean
+.PHONY: demo test test-fast lint sysdeps bench clean
 
 # check_urdf (Debian liburdfdom-tools) validates the URDF the way ROS does; install it when missing.
 sysdeps:
@@ -36,8 +36,13 @@ demo: sysdeps $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check .
 
+# The full suite, slow simulation tests included: what CI runs (.ci/run).
 test: sysdeps $(STAMP) lint
 	$(BIN)/python -m pytest -q
+
+# The edit loop: everything but the tests marked slow (full scenes running episodes or grasps).
+test-fast: sysdeps $(STAMP) lint
+	$(BIN)/python -m pytest -q -m "not slow"
 
 # Throughput benchmarks (minutes to an hour): episodes over seeds with 2 workers, a report per scenario.
 bench: $(STAMP)

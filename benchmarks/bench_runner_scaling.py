@@ -15,10 +15,10 @@ import os
 import time
 
 from benchmarks.bench_quiet import add_quiet_load_option, wait_if_asked
-from workcell.bench_runner import RunnerConfig, seed_schedule
+from workcell.bench.results_db import DbIdentity, open_results_db
+from workcell.bench.runner import RunnerConfig, seed_schedule
 from workcell.commands.bench import bench
-from workcell.output import write_json
-from workcell.results_db import DbIdentity, open_results_db
+from workcell.core.output import write_json
 
 
 def pile_episode(scenario: str, seed: int, *, bodies: int = 60, steps: int = 1500) -> dict:
@@ -41,7 +41,7 @@ def pile_episode(scenario: str, seed: int, *, bodies: int = 60, steps: int = 150
         p.disconnect(physicsClientId=client)
     wall_s = time.perf_counter() - started
     return {"seed": seed, "sim_time_s": steps / 240.0, "wall_time_s": wall_s, "fruits": [],
-            "stage_time_s": {"execution": wall_s}}
+            "stage_wall_time_s": {"execution": wall_s}}
 
 
 def main(argv: list[str] | None = None) -> int:

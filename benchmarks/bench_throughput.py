@@ -18,11 +18,11 @@ import sys
 
 from benchmarks.bench_quiet import add_quiet_load_option, wait_if_asked
 from scenarios import shipped_names
-from workcell.bench_runner import RunnerConfig, seed_schedule
+from workcell.bench.results_db import open_results_db
+from workcell.bench.runner import RunnerConfig, seed_schedule
 from workcell.commands.bench import bench, scenario_identity
-from workcell.metrics import without_wall_clock
-from workcell.output import write_json
-from workcell.results_db import open_results_db
+from workcell.core.output import write_json
+from workcell.referee.metrics import without_wall_clock
 
 
 def measure(scenario: str, episodes: int, first_seed: int, config: RunnerConfig) -> dict:

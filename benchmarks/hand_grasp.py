@@ -13,8 +13,8 @@ import json
 import sys
 import time
 
-from workcell.grasp_lab import GraspRequest, GraspResult, grasp_trial
-from workcell.hand import FINGERS, PHALANGES
+from workcell.lab.grasp_lab import GraspRequest, GraspResult, grasp_trial
+from workcell.robot.configurations import FINGERS, PHALANGES
 
 CASES = [
     GraspRequest(4, "sphere", (0.060,), 0.2, 30.0),

@@ -8,7 +8,7 @@ camera: fruit of drawn size and shape (triaxial ellipsoids, finely tessellated) 
 that occlude them, brown branches. Both renderers are timed on one core (llvmpipe limited to one
 thread). Truth comes from the bodies and pybullet's segmentation mask and ray tests, for scoring only.
 
-``--source scene`` (the default) scores the real shipped orchard scenes instead (``workcell.scene.build``
+``--source scene`` (the default) scores the real shipped orchard scenes instead (``workcell.world.scene.build``
 with the seed): every camera of the platform stack, each frame scored on its own over the fruit
 0.4-1.2 m from that camera, plus how many distinct fruit the merged survey holds. Timings are per frame,
 capture (without the segmentation buffer) and estimation, wall and CPU time, one thread for llvmpipe
@@ -33,18 +33,18 @@ import pybullet as p  # noqa: E402
 from perception.camera import CameraModel, look_at  # noqa: E402
 from perception.capture import capture, capture_with_truth, select_renderer, tiny_renderer  # noqa: E402
 from perception.pipeline import perceive_frame  # noqa: E402
-from tests.perception_scenes import add_branch, add_fruit, add_leaf  # noqa: E402
-from workcell.commands.perceive import match_body, true_free_space, truth_views, wood_capsules  # noqa: E402
-from workcell.output import write_json  # noqa: E402
-from workcell.perception_setup import (  # noqa: E402
+from workcell.bench.perception import match_body, true_free_space, truth_views, wood_capsules  # noqa: E402
+from workcell.bench.synthetic_scenes import add_branch, add_fruit, add_leaf  # noqa: E402
+from workcell.core.output import write_json  # noqa: E402
+from workcell.core.scenario import load_scenario  # noqa: E402
+from workcell.skills.sensing import (  # noqa: E402
     merge_views,
     perception_settings,
     platform_camera,
     platform_poses,
     species_priors,
 )
-from workcell.scenario import load_scenario  # noqa: E402
-from workcell.scene import build  # noqa: E402
+from workcell.world.scene import build  # noqa: E402
 
 BANDS = ((0.0, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, 1.01))
 
@@ -86,7 +86,7 @@ def build_patch(client, scenario, rng, camera_pos):
         fr = add_fruit(client, c, d, rgba, sp.name, aspect=aspect, orientation_xyzw=q)
         if eq < 1.0:  # re-make with the second equatorial axis shortened
             p.removeBody(fr.body_id, physicsClientId=client)
-            from tests.perception_scenes import ellipsoid_visual
+            from workcell.bench.synthetic_scenes import ellipsoid_visual
 
             vis = ellipsoid_visual(client, [d / 2, d / 2 * eq, d / 2 * aspect], rgba)
             col = p.createCollisionShape(p.GEOM_SPHERE, radius=d / 2 * (1 + eq + aspect) / 3, physicsClientId=client)

@@ -2,7 +2,7 @@
 
 ``python -m benchmarks.perception_frame_time [--seed 0] [--repeats 3] [--renderers tiny,egl] [--json PATH]``
 
-For each shipped scenario and renderer, the real scene (``workcell.scene.build``) is captured from
+For each shipped scenario and renderer, the real scene (``workcell.world.scene.build``) is captured from
 every platform camera (``repeats`` times, the median CPU time is kept), then again after removing, in
 turn, the robot, the leaves, the wood, the fruit and the ground: the differences are what each part of
 the scene costs to draw, the last row is the renderer's floor for an empty 640x480 frame. Estimation
@@ -26,11 +26,11 @@ import pybullet as p  # noqa: E402
 
 from perception.capture import capture, select_renderer, tiny_renderer  # noqa: E402
 from perception.pipeline import perceive_frame  # noqa: E402
-from workcell.bins import Bin  # noqa: E402
-from workcell.output import write_json  # noqa: E402
-from workcell.perception_setup import perception_settings, platform_camera, platform_poses, species_priors  # noqa: E402
-from workcell.scenario import load_scenario  # noqa: E402
-from workcell.scene import build  # noqa: E402
+from workcell.core.output import write_json  # noqa: E402
+from workcell.core.scenario import load_scenario  # noqa: E402
+from workcell.skills.sensing import perception_settings, platform_camera, platform_poses, species_priors  # noqa: E402
+from workcell.world.bins import Bin  # noqa: E402
+from workcell.world.scene import build  # noqa: E402
 
 
 def _median_cpu_ms(fn, poses, repeats: int) -> float:

@@ -36,10 +36,10 @@ import numpy as np
 import pybullet as p
 
 from scenarios import shipped_names, shipped_path
-from workcell.output import write_json
-from workcell.scenario import scenario_from_dict
-from workcell.scene import Scene, build
-from workcell.sim import connect
+from workcell.core.output import write_json
+from workcell.core.scenario import scenario_from_dict
+from workcell.core.sim import connect
+from workcell.world.scene import Scene, build
 
 SETTLE_S = 3.0
 REST_STEPS = 1200

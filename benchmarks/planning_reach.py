@@ -17,7 +17,7 @@ import sys
 import numpy as np
 
 from benchmarks.bench_quiet import add_quiet_load_option, wait_if_asked
-from workcell.commands.plan_bench import reach_benchmark
+from workcell.bench.reach import reach_benchmark
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -2,7 +2,7 @@
 
 ``python -m benchmarks.scene_perf [--seeds 10] [--steps 2000] [--json PATH]``
 
-For each shipped scenario with ``fruit_count`` raised to 60: ``workcell.scene.build`` (ground, orchard,
+For each shipped scenario with ``fruit_count`` raised to 60: ``workcell.world.scene.build`` (ground, orchard,
 fruit, stems, bins and the robot) is timed per seed on a fresh DIRECT client; then the physics step
 (``Simulation.step``: ``stepSimulation`` plus the stem monitor hook that reads every stem's reaction)
 is timed step by step over ``--steps`` steps in three states:
@@ -30,10 +30,10 @@ import pybullet as p
 
 from benchmarks.bench_quiet import wait_for_quiet
 from scenarios import shipped_names, shipped_path
-from workcell.output import write_json
-from workcell.scenario import scenario_from_dict
-from workcell.scene import build
-from workcell.sim import connect
+from workcell.core.output import write_json
+from workcell.core.scenario import scenario_from_dict
+from workcell.core.sim import connect
+from workcell.world.scene import build
 
 FRUIT = 60
 

@@ -8,9 +8,10 @@ configurations in turn (the paper's retry loop), and read the per-fruit records 
 
 import sys
 
+from workcell.core.outcomes import Outcome
+from workcell.core.scenario import load_scenario
 from workcell.episode import Episode
-from workcell.metrics import summarize
-from workcell.scenario import load_scenario
+from workcell.referee.metrics import summarize
 
 
 def main(seed: int = 0) -> None:
@@ -23,7 +24,7 @@ def main(seed: int = 0) -> None:
             for configuration in target.ranking.configurations[: scenario.episode.max_attempts]:
                 result = episode.attempt(configuration)
                 print(f"    configuration {configuration}: {result.outcome or result.stage} {result.reason}")
-                if result.ok or result.gone or result.outcome in ("dropped", "damaged"):
+                if result.ok or result.gone or result.outcome in (Outcome.DROPPED, Outcome.DAMAGED):
                     break
         result = episode.result()
 

@@ -9,10 +9,11 @@ the same seed always gives the same results. Then it grades the grader: true aga
 import sys
 from collections import Counter
 
+from workcell.core.outcomes import Outcome
+from workcell.core.output import write_json
+from workcell.core.scenario import load_scenario
 from workcell.episode import run_episode
-from workcell.metrics import summarize
-from workcell.output import write_json
-from workcell.scenario import load_scenario
+from workcell.referee.metrics import summarize
 
 
 def main(seed: int = 0, video: str | None = None) -> None:
@@ -25,7 +26,7 @@ def main(seed: int = 0, video: str | None = None) -> None:
 
     outcomes = Counter(f.outcome for f in result.fruits)
     print("outcomes:", dict(outcomes))
-    confusion = Counter((f.grade_true, f.grade_assigned) for f in result.fruits if f.outcome == "picked")
+    confusion = Counter((f.grade_true, f.grade_assigned) for f in result.fruits if f.outcome == Outcome.PICKED)
     for (true, assigned), n in sorted(confusion.items()):
         print(f"  true {true:6} -> bin {assigned:6}: {n}")
 

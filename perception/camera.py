@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from workcell.errors import InputError
+from perception.errors import PerceptionInputError
 
 # The OpenGL camera frame seen from the OpenCV optical frame: x kept, y and z flipped.
 _CV_FROM_GL = np.diag([1.0, -1.0, -1.0, 1.0])
@@ -40,7 +40,7 @@ class CameraModel:
         )
         for name, ok, problem in checks:
             if not ok:
-                raise InputError("camera", name, f"{problem} (got {getattr(self, name)!r})")
+                raise PerceptionInputError("camera", name, f"{problem} (got {getattr(self, name)!r})")
 
     @classmethod
     def from_config(cls, config: object, source: str = "camera") -> CameraModel:
@@ -54,7 +54,7 @@ class CameraModel:
                 far_m=float(config.far_m),  # type: ignore[attr-defined]
             )
         except AttributeError as exc:
-            raise InputError(source, exc.name, "missing camera field") from None
+            raise PerceptionInputError(source, exc.name, "missing camera field") from None
 
     # --- intrinsics ------------------------------------------------------------------------------
 
@@ -130,15 +130,6 @@ def back_project(depth_m: np.ndarray, intrinsic_cv: np.ndarray, rows: np.ndarray
     x = (cols - intrinsic_cv[0, 2]) / intrinsic_cv[0, 0] * z
     y = (rows - intrinsic_cv[1, 2]) / intrinsic_cv[1, 1] * z
     return np.stack([x, y, z], axis=-1)
-
-
-def point_cloud(depth_m: np.ndarray, intrinsic_cv: np.ndarray) -> np.ndarray:
-    """(H, W, 3) camera-frame points of every pixel; NaN where the depth is not finite."""
-    h, w = depth_m.shape
-    rows, cols = np.mgrid[0:h, 0:w]
-    pts = back_project(depth_m, intrinsic_cv, rows.ravel(), cols.ravel()).reshape(h, w, 3)
-    pts[~np.isfinite(depth_m)] = np.nan
-    return pts
 
 
 def project(points_camera: np.ndarray, intrinsic_cv: np.ndarray) -> np.ndarray:

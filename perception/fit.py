@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 
 @dataclass(frozen=True)
@@ -75,107 +76,6 @@ class EllipsoidFit:
     semi_axes_m: np.ndarray
     """(3,) semi-axis lengths along the columns of ``rotation``."""
     rms_m: float
-
-
-def _rotation_from_vector(w: np.ndarray) -> np.ndarray:
-    """Rodrigues: the rotation by ``|w|`` about ``w``."""
-    theta = math.sqrt(float(w[0] * w[0] + w[1] * w[1] + w[2] * w[2]))
-    if theta < 1e-12:
-        return np.eye(3)
-    kx, ky, kz = w[0] / theta, w[1] / theta, w[2] / theta
-    k = np.array([[0.0, -kz, ky], [kz, 0.0, -kx], [-ky, kx, 0.0]])
-    return np.eye(3) + math.sin(theta) * k + (1.0 - math.cos(theta)) * (k @ k)
-
-
-def _sampson(q: np.ndarray, c: np.ndarray, rot: np.ndarray, a: np.ndarray):
-    """Residuals and the pieces of their Jacobian for points ``q`` against an ellipsoid."""
-    v = (q - c) @ rot
-    local = v / a
-    rho = np.sqrt(np.einsum("ij,ij->i", local, local))
-    np.maximum(rho, 1e-12, out=rho)
-    la = local / a
-    g = np.sqrt(np.einsum("ij,ij->i", la, la)) / rho
-    np.maximum(g, 1e-12, out=g)
-    return (rho - 1.0) / g, v, local, la, rho, g
-
-
-def fit_ellipsoid(points: np.ndarray, start: SphereFit, rotation0: np.ndarray,
-                  semi_axes0: np.ndarray, max_points: int = 160, iterations: int = 25,
-                  tolerance_m: float = 1e-7) -> EllipsoidFit:
-    """Triaxial ellipsoid through the points, from a starting orientation and size (Levenberg-Marquardt).
-
-    The residual is the first-order (Sampson) distance ``(rho - 1) / |grad rho|`` with
-    ``rho = |diag(1/a) R^T (p - c)|``: within micrometres of the point-to-surface distance for fruit
-    shapes. Parameters: centre, a rotation increment about the current axes, and log semi-axes, with
-    the analytic Jacobian (a generic solver with numeric derivatives took 20-700 ms per fruit). It stops
-    when a step moves nothing by more than ``tolerance_m`` (0.1 um; radians for the rotation).
-    """
-    pts = np.asarray(points, dtype=np.float64)
-    if len(pts) > max_points:  # an even subsample: the fit is limited by coverage, not by point count
-        pts = pts[np.linspace(0, len(pts) - 1, max_points).astype(int)]
-    mean = pts.mean(axis=0)
-    q = pts - mean
-    c = np.asarray(start.centre, dtype=float) - mean
-    rot = np.asarray(rotation0, dtype=float).copy()
-    log_a = np.log(np.asarray(semi_axes0, dtype=float))
-    a = np.exp(log_a)
-    res, v, local, la, rho, g = _sampson(q, c, rot, a)
-    cost = float(res @ res)
-    lam = 1e-3
-    jac = np.empty((len(q), 9))
-    for _ in range(iterations):
-        u_a = la / rho[:, None]  # d rho / d local, divided by a
-        inv_g = 1.0 / g
-        jac[:, 0:3] = -(u_a @ rot.T)
-        # d rho / d w  =  (u/a) . (v x w)  =  ((u/a) x v) . w
-        jac[:, 3] = u_a[:, 1] * v[:, 2] - u_a[:, 2] * v[:, 1]
-        jac[:, 4] = u_a[:, 2] * v[:, 0] - u_a[:, 0] * v[:, 2]
-        jac[:, 5] = u_a[:, 0] * v[:, 1] - u_a[:, 1] * v[:, 0]
-        jac[:, 6:9] = -(local * local) / rho[:, None]
-        jac *= inv_g[:, None]
-        h = jac.T @ jac
-        grad = jac.T @ res
-        diag = np.diag(h).copy() + 1e-12
-        improved = converged = False
-        for _ in range(6):
-            h_damped = h.copy()
-            h_damped[np.diag_indices(9)] += lam * diag
-            try:
-                step = np.linalg.solve(h_damped, -grad)
-            except np.linalg.LinAlgError:
-                lam *= 10.0
-                continue
-            # A near-spherical fruit barely fixes its axes: keep each step inside a trust region so an
-            # ill-determined rotation cannot throw the fit away (0.25 rad, 10 % of a semi-axis).
-            turn = math.sqrt(float(step[3:6] @ step[3:6]))
-            if turn > 0.25:
-                step[3:6] *= 0.25 / turn
-            np.clip(step[6:9], -0.1, 0.1, out=step[6:9])
-            c_new = c + step[:3]
-            rot_new = rot @ _rotation_from_vector(step[3:6])
-            log_a_new = log_a + step[6:9]
-            a_new = np.exp(log_a_new)
-            trial = _sampson(q, c_new, rot_new, a_new)
-            new_cost = float(trial[0] @ trial[0])
-            small = float(np.abs(step[:6]).max()) < tolerance_m and float(
-                np.abs(step[6:] * a_new).max()) < tolerance_m
-            if new_cost < cost:
-                # Converged: the step is negligible, or it buys less than 1e-6 of the cost (the floor
-                # is the depth buffer's quantisation, tens of micrometres RMS).
-                converged = small or cost - new_cost < 1e-6 * cost
-                c, rot, log_a, a, cost = c_new, rot_new, log_a_new, a_new, new_cost
-                res, v, local, la, rho, g = trial
-                lam = max(lam / 5.0, 1e-9)
-                improved = True
-                break
-            if small:
-                break
-            lam *= 10.0
-        if not improved or converged:
-            break
-    if not np.all(np.isfinite(a)):
-        raise ValueError("degenerate ellipsoid fit")
-    return EllipsoidFit(c + mean, rot, a, float(np.sqrt(np.mean(res**2))))
 
 
 # --- batched fits: every fruit of a frame at once ----------------------------------------------------
@@ -268,17 +168,6 @@ def fit_sphere_or_none(points: np.ndarray) -> SphereFit | None:
         return None
 
 
-def _rodrigues(w: np.ndarray) -> np.ndarray:
-    """(F, 3, 3) rotations by |w| about w, for (F, 3) rotation vectors."""
-    theta = np.sqrt((w * w).sum(axis=1))
-    k = w / np.maximum(theta, 1e-12)[:, None]
-    kx = np.zeros((len(w), 3, 3))
-    kx[:, 0, 1], kx[:, 0, 2], kx[:, 1, 2] = -k[:, 2], k[:, 1], -k[:, 0]
-    kx[:, 1, 0], kx[:, 2, 0], kx[:, 2, 1] = k[:, 2], -k[:, 1], k[:, 0]
-    s, c1 = np.sin(theta)[:, None, None], (1.0 - np.cos(theta))[:, None, None]
-    return np.eye(3) + s * kx + c1 * (kx @ kx)
-
-
 def _sampson_batch(q, w, c, rot, a):
     v = (q - c[:, None]) @ rot
     local = v / a[:, None]
@@ -293,8 +182,15 @@ def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotati
                    tolerance_m: float = 1e-7, hanging: bool = False, equatorial_ratio_min: float | None = None,
                    ratio_sigma: float = 0.01, noise_m: float = 2e-4,
                    huber_m: float | None = 5e-4) -> list[EllipsoidFit | None]:
-    """:func:`fit_ellipsoid` for many fruit at once (same residual, parameters, trust region and stopping
-    rule; each fruit keeps its own damping and stops on its own). None where a fit degenerates.
+    """Triaxial ellipsoids through each point set, from starting orientations and sizes (Levenberg-Marquardt),
+    every fruit of a frame at once (each keeps its own damping and stops on its own). None where a fit
+    degenerates.
+
+    The residual is the first-order (Sampson) distance ``(rho - 1) / |grad rho|`` with
+    ``rho = |diag(1/a) R^T (p - c)|``: within micrometres of the point-to-surface distance for fruit
+    shapes. Parameters: centre, a rotation increment about the current axes, and log semi-axes, with
+    the analytic Jacobian (a generic solver with numeric derivatives took 20-700 ms per fruit). A fit
+    stops when a step moves nothing by more than ``tolerance_m`` (0.1 um; radians for the rotation).
 
     ``hanging``: the third axis of each ``rotations0`` stays put (a fruit hangs on its stem, polar axis
     vertical) and the fit turns the ellipsoid only about it (yaw): 7 parameters, not 9.
@@ -384,7 +280,7 @@ def fit_ellipsoids(point_sets: list[np.ndarray], starts: list[SphereFit], rotati
         step[:, 3:6] *= np.minimum(1.0, 0.25 / np.maximum(turn, 1e-12))[:, None]
         np.clip(step[:, 6:9], -0.1, 0.1, out=step[:, 6:9])
         c_new = ci + step[:, :3]
-        rot_new = roti @ _rodrigues(step[:, 3:6])
+        rot_new = roti @ Rotation.from_rotvec(step[:, 3:6]).as_matrix()
         log_a_new = log_a[idx] + step[:, 6:9]
         a_new = np.exp(log_a_new)
         trial, *_ = _sampson_batch(q, w, c_new, rot_new, a_new)

@@ -48,7 +48,7 @@ class FreeSpaceSettings:
     """The fruit's own stem rises straight up from its top to where it joins its spur: points this close
     to the vertical line through the centre, above the fruit, are its stem (1.5 mm radius) and that join
     (the spur's 6 mm end), plus fit error, not an obstacle: the hand closes below them, and the stem is
-    what it detaches. The geometric truth (``workcell.commands.perceive.true_free_space``) exempts the
+    what it detaches. The geometric truth (``workcell.bench.perception.true_free_space``) exempts the
     same column."""
     stem_length_max_m: float = 0.04
     """How far above the fruit's top its own stem can reach (longest stems are ~30 mm)."""
@@ -57,7 +57,7 @@ class FreeSpaceSettings:
     often hides it, and then the depth image shows no obstacle where there is one. With this, every
     straight path from the stem's top that the camera cannot rule out (hidden all the way from the top,
     never seen through) is where the spur may run, and blocks the hand's cylinders it enters. False
-    trusts unseen space as free (the old behaviour)."""
+    trusts unseen space as free."""
     spur_toward_camera_max: float = 0.3
     """Fruit hang at the outside of the canopy from wood inside it, so a spur runs into the tree, away
     from the aisle the camera looks from: paths whose level heading points toward the camera by more

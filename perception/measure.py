@@ -13,15 +13,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from perception.camera import back_project, transform
+from perception.errors import PerceptionError
 from perception.fit import fit_ellipsoids, fit_spheres
 from perception.free_space import FrameCloud, FreeSpaceSettings
 from perception.types import Detection, Frame, Measurement, SpeciesPrior
-from workcell.errors import WorkcellError
 
 log = logging.getLogger(__name__)
 
 
-class MeasurementError(WorkcellError):
+class MeasurementError(PerceptionError):
     """A blob whose pixels do not fix a fruit-like shape (too few points, a flat patch, ...)."""
 
 
@@ -48,8 +48,8 @@ class MeasureSettings:
     line of sight's semi-axis is otherwise barely fixed by a visible cap). None: no such prior."""
     fit_max_points: int = 160
     """The shape fit uses an even subsample of at most this many surface points per fruit. Enough for a
-    fruit 0.4-1.2 m away (a few hundred pixels); up close (0.2 m, thousands of pixels) 1,500 halved the
-    diameter error (mean 0.17 -> 0.09 mm on 22 apples of seed 1, 0.18 m away), at ~10x the fit's cost."""
+    fruit 0.4-1.2 m away (a few hundred pixels); up close (0.2 m, thousands of pixels) the close look uses
+    more (the wrist camera takes 1,500: docs/perception.md gives what they buy, at ~10x the fit's cost)."""
     free_space: FreeSpaceSettings = field(default_factory=FreeSpaceSettings)
 
 

@@ -9,19 +9,20 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-from planning.ompl_planner import PLANNERS, canonical_planner_name, plan, planner_names
+from planning.ompl_planner import plan
+from planning.planners import PLANNERS, canonical_planner_name, planner_names
 from planning.results import IKResult, PlanFailure, PlanResult, Trajectory
 from planning.timing import time_parameterize
 from planning.verify import PathCheck, joint_step_for_tcp, recheck_path, recheck_path_tcp
 
 if TYPE_CHECKING:  # pragma: no cover
-    from planning.pybullet_checker import CollisionChecker, PyBulletKinematics
+    from planning.pybullet_checker import CollisionChecker
 
-_PYBULLET_NAMES = {"CollisionChecker", "PyBulletKinematics"}
+_PYBULLET_NAMES = {"CollisionChecker"}
 
 __all__ = [
     "PLANNERS", "CollisionChecker", "IKResult", "PathCheck", "PlanFailure", "PlanResult",
-    "PyBulletKinematics", "Trajectory", "canonical_planner_name", "joint_step_for_tcp", "plan",
+    "Trajectory", "canonical_planner_name", "joint_step_for_tcp", "plan",
     "planner_names", "recheck_path", "recheck_path_tcp", "time_parameterize",
 ]
 

@@ -10,7 +10,7 @@ then plans to whichever it reaches (OMPL's ``GoalStates``).
 
 The hand's roll about the approach axis is *not* varied here: a roll moves the fingers, so a rolled
 pre-grasp is another task (another TCP pose), not another solution of the same one. The episode tries
-rolled approaches as candidates of their own (``workcell.pick.APPROACH_ROLLS_RAD``).
+rolled approaches as candidates of their own (``workcell.skills.mover.APPROACH_ROLLS_RAD``).
 """
 
 from __future__ import annotations

@@ -2,7 +2,8 @@
 
 OMPL sees a box-bounded ``RealVectorStateSpace`` (one dimension per joint, the URDF's limits) and a
 Python ``is_valid(q) -> bool``; it never sees a simulator (the pybullet-planning seam). Every OMPL
-object lives inside one :func:`plan` call, so nothing leaks at interpreter exit.
+object lives inside one :func:`plan` call (built by :mod:`planning.ompl_problem`), so nothing leaks at
+interpreter exit. The planners by name are in :mod:`planning.planners`.
 
 Determinism. OMPL's random numbers come from a process-wide seed generator: :func:`plan` reseeds it
 from the caller's ``seed`` before it creates any OMPL object, so the space's samplers, the planner
@@ -19,99 +20,24 @@ stops on OMPL's own timer.
 
 from __future__ import annotations
 
-import contextlib
-import functools
 import logging
 import math
 import time
-from collections.abc import Callable, Iterator, Sequence
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
+from planning.ompl_problem import GuardedValidity, Problem, ompl_log_level, path_length, solve
+from planning.planners import PLANNERS, canonical_planner_name
 from planning.results import PlanFailure, PlanResult
-from planning.verify import recheck_path, recheck_path_tcp
+from planning.verify import ValidityFn, recheck_path, recheck_path_tcp
 
 log = logging.getLogger(__name__)
-
-ValidityFn = Callable[[np.ndarray], bool]
 
 BOUNDS_TOLERANCE = 1e-9
 """Start/goal this far outside the limits are clipped (float noise from FK/IK); further is an error."""
 
-
-@dataclass(frozen=True)
-class PlannerInfo:
-    """A planner chosen by name: OMPL's class name, and whether it improves a solution until the limit."""
-
-    ompl_class: str
-    anytime: bool
-    threaded: bool = False
-
-
-PLANNERS: dict[str, PlannerInfo] = {
-    "RRTConnect": PlannerInfo("RRTConnect", anytime=False),
-    "RRT": PlannerInfo("RRT", anytime=False),
-    "RRT*": PlannerInfo("RRTstar", anytime=True),
-    "PRM": PlannerInfo("PRM", anytime=False, threaded=True),
-    "BIT*": PlannerInfo("BITstar", anytime=True),
-    "KPIECE1": PlannerInfo("KPIECE1", anytime=False),
-}
-"""Planners by the name users type. Aliases below accept OMPL's spelling (``RRTstar``, ``BITstar``)."""
-
 SIMPLIFY_MODES = (True, False, "fast", "rope", "full")
-
-_ALIASES = {name.lower(): name for name in PLANNERS} | {
-    info.ompl_class.lower(): name for name, info in PLANNERS.items()
-}
-
-
-def planner_names() -> list[str]:
-    return list(PLANNERS)
-
-
-def canonical_planner_name(name: str) -> str | None:
-    """``'rrtstar'`` -> ``'RRT*'``; None for a name no planner has."""
-    return _ALIASES.get(str(name).strip().lower())
-
-
-@contextlib.contextmanager
-def _ompl_log_level(level_name: str) -> Iterator[None]:
-    """Set OMPL's (process-wide, stderr) log level for the duration of a call, then restore it."""
-    from ompl import util as ou
-
-    previous = ou.getLogLevel()
-    ou.setLogLevel(getattr(ou.LogLevel, level_name))
-    try:
-        yield
-    finally:
-        ou.setLogLevel(previous)
-
-
-def ompl_seed(seed: int) -> int:
-    """Map any caller seed (0 included, which OMPL ignores) to a nonzero 31-bit OMPL seed."""
-    state = np.random.SeedSequence(int(seed)).generate_state(1, dtype=np.uint32)[0]
-    return int(state % (2**31 - 1)) + 1
-
-
-class _GuardedValidity:
-    """Wraps the caller's validity function: counts calls, turns an exception into 'invalid + stop'."""
-
-    def __init__(self, is_valid: ValidityFn) -> None:
-        self._is_valid = is_valid
-        self.calls = 0
-        self.error: BaseException | None = None
-
-    def __call__(self, q: np.ndarray) -> bool:
-        if self.error is not None:
-            return False
-        self.calls += 1
-        try:
-            return bool(self._is_valid(q))
-        except Exception as exc:  # a fault in the checker is an outcome, never an exception out of plan()
-            log.exception("validity function raised at q=%s", q)
-            self.error = exc
-            return False
 
 
 def _as_goal_set(value: object, dof: int) -> np.ndarray:
@@ -156,8 +82,7 @@ WALL_CLOCK_SAFETY_FACTOR = 10.0
 DEFAULT_SIMPLIFY_STEPS = 4
 """Shortcut attempts of the simplifier (vertex reduction): most of the length gain for a bounded count of
 checks. Each attempt checks one shortcut motion (stopping at its first invalid state); a successful one
-checks the whole shortcut. Measured on 60 reach queries per scenario: 4 attempts ~130 checks, 12 ~400,
-for joint-path lengths of 2.49 vs 2.40 (apple) and 3.09 vs 2.71 (citrus); no simplification 2.81 / 3.49."""
+checks the whole shortcut (docs/planning.md weighs 4 attempts against 12)."""
 
 REPAIRS = 2
 """Re-plans with half the motion step when a finished path fails the fine re-check (rare with a margin)."""
@@ -270,8 +195,8 @@ def plan(
         return PlanResult.failed(PlanFailure.INVALID_INPUT, str(exc), label, dof_guess,
                                  time.perf_counter() - t0)
 
-    guard = _GuardedValidity(is_valid)
-    verifier = guard if verify_is_valid is None else _GuardedValidity(verify_is_valid)
+    guard = GuardedValidity(is_valid)
+    verifier = guard if verify_is_valid is None else GuardedValidity(verify_is_valid)
 
     def checks() -> int:
         return guard.calls + (verifier.calls if verifier is not guard else 0)
@@ -333,13 +258,13 @@ def plan(
         budget_s = deadline - time.perf_counter()
         if budget_s <= 0:
             break
-        problem = _Problem(start_v, goal_set, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
+        problem = Problem(start_v, goal_set, plan_lower, plan_upper, PLANNERS[name], budget_s, resolution,
                            None if step is None else arms, step, lever_arms_at_m if step is not None else None,
                            (range_m or DEFAULT_RANGE_M) if step is not None else None, simplify,
                            seed + attempt, max_iterations if counted else None, simplify_steps, try_direct)
         ompl_level = "LOG_DEBUG" if log.isEnabledFor(logging.DEBUG) else "LOG_ERROR"
-        with _ompl_log_level(ompl_level):
-            solved = _solve(problem, guard)
+        with ompl_log_level(ompl_level):
+            solved = solve(problem, guard)
         simplify_time_s += solved.simplify_time_s
         iterations += solved.iterations
         simplify_checks += solved.simplify_checks
@@ -365,7 +290,7 @@ def plan(
         if check is None or check.ok:
             return PlanResult(
                 ok=True, path_q=path_q, failure=None, reason="", planning_time_s=time.perf_counter() - t0,
-                planner=label, path_length=_length(path_q), simplify_time_s=simplify_time_s,
+                planner=label, path_length=path_length(path_q), simplify_time_s=simplify_time_s,
                 raw_path_length=solved.raw_length, validity_checks=checks(), status=solved.status,
                 iterations=iterations, recheck_checks=0 if check is None else check.checks,
                 simplify_checks=simplify_checks, goal_index=goal_rows[reached], goals=len(goal_rows),
@@ -389,240 +314,3 @@ def _planning_bounds(start_v: np.ndarray, goals_v: np.ndarray, lower_v: np.ndarr
     lo = np.where(multi_turn, np.maximum(lower_v, ends.min(axis=0) - window_rad), lower_v)
     hi = np.where(multi_turn, np.minimum(upper_v, ends.max(axis=0) + window_rad), upper_v)
     return lo, hi
-
-
-@dataclass(frozen=True)
-class _Problem:
-    start_v: np.ndarray
-    goals_v: np.ndarray
-    """(K, dof): the goal set, preferred goal first."""
-    lower_v: np.ndarray
-    upper_v: np.ndarray
-    info: PlannerInfo
-    time_limit_s: float
-    resolution: float
-    scale: np.ndarray | None
-    """Lever arms: OMPL's coordinate j is ``scale[j] * q[j]`` (None: plain joint space)."""
-    motion_step_m: float | None
-    arms_at: Callable[[np.ndarray], np.ndarray] | None
-    range_m: float | None
-    simplify: bool | str
-    seed: int
-    max_iterations: int | None
-    simplify_steps: int
-    try_direct: bool
-
-
-@dataclass(frozen=True)
-class _Solved:
-    path_q: np.ndarray | None
-    raw_length: float
-    simplify_time_s: float
-    status: str
-    iterations: int = 0
-    simplify_checks: int = 0
-
-
-def _length(path_q: np.ndarray) -> float:
-    return float(np.sum(np.linalg.norm(np.diff(path_q, axis=0), axis=1))) if len(path_q) > 1 else 0.0
-
-
-@functools.lru_cache(maxsize=512)
-def bisection_fractions(n: int) -> np.ndarray:
-    """The interior fractions k/n (k = 1..n-1) in bisection order: the middle first, then the quarters..."""
-    order: list[int] = []
-    queue = [(1, n - 1)]
-    while queue:
-        lo, hi = queue.pop(0)
-        if lo > hi:
-            continue
-        mid = (lo + hi) // 2
-        order.append(mid)
-        queue.append((lo, mid - 1))
-        queue.append((mid + 1, hi))
-    fractions = np.array(order, dtype=float) / n
-    fractions.setflags(write=False)
-    return fractions
-
-
-class _TravelBound:
-    """The robot-point travel bound of a motion, in the lever-arm-scaled coordinates ``x = r_max * q``.
-
-    Without ``arms_at``: ``sum_j |dx_j|`` (the L1 norm). With it, also the state-dependent bound
-    ``sum_j |dq_j| (r_j(a) + sum_{k>j} r_k^max |dq_k|)`` (see :func:`plan`), and the smaller one is used.
-    ``r(a)`` is cached per start state (tree states start many motions).
-    """
-
-    CACHE_LIMIT = 20000
-
-    def __init__(self, scale: np.ndarray, arms_at: Callable[[np.ndarray], np.ndarray] | None, step: float) -> None:
-        self.scale = scale
-        self.arms_at = arms_at
-        self.step = step
-        self._cache: dict[bytes, np.ndarray] = {}
-
-    def __call__(self, a: np.ndarray, d: np.ndarray) -> float:
-        coarse = float(np.sum(np.abs(d)))
-        if self.arms_at is None or coarse <= 4 * self.step:
-            return coarse  # a state-dependent bound cannot save a check here
-        key = a.tobytes()
-        arms = self._cache.get(key)
-        if arms is None:
-            if len(self._cache) >= self.CACHE_LIMIT:
-                self._cache.clear()
-            arms = np.asarray(self.arms_at(a / self.scale), dtype=float)
-            self._cache[key] = arms
-        dq = np.abs(d) / self.scale
-        later = np.cumsum((self.scale * dq)[::-1])[::-1]  # sum_{k>=j} r_k^max |dq_k|
-        after = np.append(later[1:], 0.0)  # sum_{k>j}
-        return min(coarse, float(np.sum(dq * (arms + after))))
-
-
-def _lever_arm_motion_validator(ob, si, dof: int, step: float, scale: np.ndarray, valid_q: ValidityFn,
-                                bound: _TravelBound):
-    """An OMPL motion validator: checks so no robot point moves more than ``step`` between checked states.
-
-    ``bound`` gives the travel bound of the whole motion; it is split evenly (the bound's integrand grows
-    along the motion, so the last part has the largest share and ``ceil(bound / step)`` parts suffice).
-    ``s1`` is valid by OMPL's contract; ``s2`` is checked first, then the interior in bisection order.
-    The interior states are made in one numpy pass (``a + f d`` per fraction, then back to joint units):
-    the same numbers as one at a time, a few microseconds less per state.
-    """
-
-    class LeverArmMotionValidator(ob.MotionValidator):
-        def checkMotion(self, s1, s2, *last_valid):  # noqa: N802 (OMPL's name)
-            if last_valid:
-                raise NotImplementedError("checkMotion with lastValid is not provided")
-            a = np.array([s1[j] for j in range(dof)])
-            b = np.array([s2[j] for j in range(dof)])
-            if not valid_q(b / scale):
-                return False
-            d = b - a
-            n = math.ceil(bound(a, d) / step)
-            if n > 1:
-                for q in (a + np.outer(bisection_fractions(n), d)) / scale:
-                    if not valid_q(q):
-                        return False
-            return True
-
-    return LeverArmMotionValidator(si)
-
-
-def _solve(problem: _Problem, guard: _GuardedValidity) -> _Solved:
-    """Build the OMPL problem, solve, simplify. Every OMPL object is local to this call."""
-    from ompl import base as ob
-    from ompl import geometric as og
-    from ompl import util as ou
-
-    pr = problem
-    dof = pr.start_v.shape[0]
-    scale = np.ones(dof) if pr.scale is None else pr.scale
-    with _ompl_log_level("LOG_NONE"):  # reseeding after first use makes OMPL log an error; we mean it
-        ou.RNG.setSeed(ompl_seed(pr.seed))
-
-    space = ob.RealVectorStateSpace(dof)
-    bounds = ob.RealVectorBounds(dof)
-    for j in range(dof):
-        bounds.setLow(j, float(pr.lower_v[j] * scale[j]))
-        bounds.setHigh(j, float(pr.upper_v[j] * scale[j]))
-    space.setBounds(bounds)
-    si = ob.SpaceInformation(space)
-
-    def valid_x(x: np.ndarray) -> bool:
-        return guard(x / scale)
-
-    si.setStateValidityChecker(lambda state: valid_x(np.array([state[j] for j in range(dof)])))
-    if pr.motion_step_m is not None:
-        si.setStateValidityCheckingResolution(min(1.0, pr.motion_step_m / space.getMaximumExtent()))
-        bound = _TravelBound(scale, pr.arms_at, pr.motion_step_m)
-        si.setMotionValidator(_lever_arm_motion_validator(ob, si, dof, pr.motion_step_m, scale, guard, bound))
-    else:
-        si.setStateValidityCheckingResolution(min(1.0, pr.resolution / space.getMaximumExtent()))
-    si.setup()
-
-    start = si.allocState()
-    for j in range(dof):
-        start[j] = float(pr.start_v[j] * scale[j])
-    goal_states = []
-    for goal_v in pr.goals_v:
-        goal = si.allocState()
-        for j in range(dof):
-            goal[j] = float(goal_v[j] * scale[j])
-        goal_states.append(goal)
-
-    if pr.try_direct:
-        for goal_v, goal in zip(pr.goals_v, goal_states, strict=True):
-            if si.checkMotion(start, goal):
-                path = np.stack([pr.start_v, goal_v])
-                return _Solved(path, _length(path), 0.0, "Direct motion valid")
-
-    ss = og.SimpleSetup(si)
-    if len(goal_states) == 1:
-        ss.setStartAndGoalStates(start, goal_states[0])
-    else:
-        goals = ob.GoalStates(si)
-        for goal in goal_states:
-            goals.addState(goal)
-        ss.setStartState(start)
-        ss.setGoal(goals)
-    planner = getattr(og, pr.info.ompl_class)(si)
-    if pr.range_m is not None and hasattr(planner, "setRange"):
-        planner.setRange(float(pr.range_m))
-    ss.setPlanner(planner)
-
-    if pr.info.threaded:
-        # PRM checks for a solution in a second OMPL thread; a Python termination callback would
-        # need the GIL there while solve() holds it (deadlock), so PRM gets OMPL's own timer.
-        ptc = ob.timedPlannerTerminationCondition(pr.time_limit_s)
-    else:
-        ptc = _Budget(pr.time_limit_s, pr.max_iterations, guard)
-    status = ss.solve(ob.PlannerTerminationCondition(ptc) if isinstance(ptc, _Budget) else ptc)
-    iterations = ptc.calls if isinstance(ptc, _Budget) else 0
-    status_text = status.asString()
-    if guard.error is not None or not ss.haveExactSolutionPath():
-        return _Solved(None, float("nan"), 0.0, status_text, iterations)
-
-    path = og.PathGeometric(ss.getSolutionPath())
-    simplify_time_s = 0.0
-    simplify_checks = guard.calls
-    if pr.simplify:
-        ts = time.perf_counter()
-        simplifier = og.PathSimplifier(si)
-        steps = pr.simplify_steps
-        empty = max(2, steps // 3)  # attempts in a row without a shortcut before giving up
-        if pr.simplify == "full":
-            simplifier.simplify(path, ob.PlannerTerminationCondition(_Budget(pr.time_limit_s, steps, guard)))
-        elif pr.simplify == "rope":
-            simplifier.reduceVertices(path, steps, empty)
-            simplifier.ropeShortcutPath(path)
-        else:  # fast: vertex reduction only (most of the gain for a bounded count of checks)
-            simplifier.reduceVertices(path, steps, empty)
-        simplify_time_s = time.perf_counter() - ts
-    simplify_checks = guard.calls - simplify_checks
-    states = path.getStates()
-    path_q = np.array([[s[j] for j in range(dof)] for s in states], dtype=float) / scale
-    raw = og.PathGeometric(ss.getSolutionPath()).getStates()
-    raw_q = np.array([[s[j] for j in range(dof)] for s in raw], dtype=float) / scale
-    return _Solved(path_q, _length(raw_q), simplify_time_s, status_text, iterations, simplify_checks)
-
-
-class _Budget:
-    """A termination condition on a count of evaluations and, as a safety net, on wall time.
-
-    OMPL evaluates the condition once per planner iteration, so ``max_iterations`` is a budget that does
-    not depend on machine load. It also stops as soon as the validity function has failed.
-    """
-
-    def __init__(self, time_limit_s: float, max_iterations: int | None, guard: _GuardedValidity) -> None:
-        self.deadline = time.perf_counter() + time_limit_s
-        self.max_iterations = max_iterations
-        self.guard = guard
-        self.calls = 0
-
-    def __call__(self) -> bool:
-        self.calls += 1
-        if self.guard.error is not None:
-            return True
-        if self.max_iterations is not None and self.calls > self.max_iterations:
-            return True
-        return time.perf_counter() >= self.deadline

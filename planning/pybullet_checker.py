@@ -1,7 +1,8 @@
 """The pybullet side of planning: a collision checker and kinematics, via an invisible planning twin.
 
 This is the only planning module that imports pybullet. OMPL gets :meth:`CollisionChecker.is_valid`;
-the IK solver gets :class:`PyBulletKinematics`.
+IK gets :meth:`CollisionChecker.local_ik` and :meth:`CollisionChecker.tcp_pose`; the robot, its hand and
+the checker get a body's link tree from :func:`kinematic_tree_of`.
 
 Why a twin. The simulated robot is loaded without pybullet's self-collision flag (its fingers must
 touch the palm, fruit, each other), and teleporting it for every speculative check would disturb
@@ -14,7 +15,7 @@ The real robot and every other body are never touched, so the world is left exac
 the twin is parked again after each check (or at the end of a :meth:`session`), and removed by
 :meth:`close`. Never step physics while a session is open.
 
-A separate planning world (``world=``, built by ``workcell.planning_world.PlanningWorld``) is the fast
+A separate planning world (``world=``, built by ``workcell.skills.planning_world.PlanningWorld``) is the fast
 way: a second DIRECT client with static, inflated copies of the obstacles and the twin standing on the
 robot's base for good. A check there skips the simulated world's fruit-on-stem pairs, and the inflation
 is a real clearance (Bullet reports penetrations only, so ``margin_m`` in the simulated world does
@@ -22,9 +23,11 @@ nothing). Body ids stay the simulated ones in this class's interface; the world 
 
 The twin is loaded with its fixed links merged into their parents (:func:`load_twin`): 18 links instead
 of the URDF's 29, which makes a check cheaper (pybullet's joint reset and collision pass scale with the
-links; the reach benchmark's medians fell 13-19 %). The interface keeps the URDF's names and the simulated robot's joint indices;
-the TCP is a fixed offset on the link it was merged into, and the self-collision rules are carried over
-pair by pair (:meth:`CollisionChecker._ignored_self_pairs`).
+links). The interface keeps the URDF's names and the simulated robot's joint indices; the TCP is a fixed
+offset on the link it was merged into, and the self-collision rules are carried over pair by pair
+(:func:`planning.checker_model.ignored_self_pairs`). What the checker decides with what it reads (which
+contacts count, the lever-arm maths, the options for :func:`planning.plan`) is in
+:mod:`planning.checker_model`, which asks no simulator.
 """
 
 from __future__ import annotations
@@ -32,43 +35,35 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import logging
-import math
 import os
 import sys
 from collections.abc import Iterable, Iterator, Sequence
-from dataclasses import dataclass
-from typing import Any, Protocol
+from typing import Any
 
 import numpy as np
 import pybullet as p
+from scipy.spatial.transform import Rotation
+
+from planning.checker_model import (
+    ATTACHED_PARK_OFFSET_M,
+    GROUP_ATTACHED,
+    GROUP_TWIN_BASE,
+    GROUP_TWIN_MOVING,
+    MASK_ATTACHED,
+    MASK_TWIN_BASE,
+    MASK_TWIN_MOVING,
+    PARK_OFFSET_M,
+    CheckerBase,
+    Contact,
+    PlanningWorldLike,
+    TargetAllowance,
+    axis_lever_arms,
+    chain_lever_arms,
+    ignored_self_pairs,
+)
+from planning.kinematic_tree import KinematicTree
 
 log = logging.getLogger(__name__)
-
-PARK_OFFSET_M = np.array([0.0, 0.0, 500.0])
-"""Where the twin waits between checks, relative to the robot's base: far outside every camera."""
-
-ATTACHED_PARK_OFFSET_M = PARK_OFFSET_M + np.array([0.0, 0.0, 10.0])
-"""Where an attached sphere waits: clear of the parked twin."""
-
-DEFAULT_MOTION_STEP_M = 0.01
-"""Robot-point travel between checked states when planning (see :meth:`CollisionChecker.plan_options`)."""
-
-MAX_MOTION_STEP_M = 0.02
-"""The coarsest motion step a planning world's clearance may buy: the robot's own thinnest parts (16 mm
-fingers, 8 mm rack-bin walls) are not inflated, so self-collision needs steps below their combined 24 mm."""
-
-
-GROUP_OBSTACLE = 1 << 3
-"""Collision filter groups in a planning world (explicit, so nothing depends on pybullet's defaults):
-static obstacles meet only the twin's moving links and the carried sphere; links fixed to the base (which
-cannot move, so their contacts with obstacles say nothing about q) meet only the moving links."""
-GROUP_TWIN_MOVING = 1 << 4
-GROUP_TWIN_BASE = 1 << 5
-GROUP_ATTACHED = 1 << 6
-MASK_OBSTACLE = GROUP_TWIN_MOVING | GROUP_ATTACHED | 1  # 1: pybullet's default group (rays)
-MASK_TWIN_MOVING = GROUP_OBSTACLE | GROUP_TWIN_MOVING | GROUP_TWIN_BASE
-MASK_TWIN_BASE = GROUP_TWIN_MOVING
-MASK_ATTACHED = GROUP_OBSTACLE
 
 
 TWIN_FLAGS = p.URDF_USE_SELF_COLLISION | p.URDF_USE_SELF_COLLISION_EXCLUDE_PARENT
@@ -83,21 +78,30 @@ def load_twin(client: int, urdf_path: Any, base_position_m: Sequence[float], bas
     ``merge_fixed_links`` (the default) folds every link on a fixed joint into its parent
     (``URDF_MERGE_FIXED_LINKS``: the rack bins and the arm base into the lift carriage, the flange, palm,
     TCP, wrist camera and thumb base into the last wrist link; 29 links become 18). The collision
-    geometry is the same; a check costs 5-10 % less on random states and the reach benchmark's medians
-    fell 13-19 % (docs/planning.md). pybullet reports the merge on the C-level standard output, which is sent to
-    /dev/null while loading (standard output may carry a JSON document).
+    geometry is the same and a check costs less (docs/planning.md). pybullet reports the merge on the
+    C-level standard output, which is sent to /dev/null while loading (standard output may carry a JSON
+    document).
     """
     flags = TWIN_FLAGS | (p.URDF_MERGE_FIXED_LINKS if merge_fixed_links else 0)
+    with _native_stdout_discarded():
+        return p.loadURDF(str(urdf_path), basePosition=[float(v) for v in base_position_m],
+                          baseOrientation=[float(v) for v in base_orientation_xyzw], useFixedBase=True, flags=flags,
+                          physicsClientId=client)
+
+
+@contextlib.contextmanager
+def _native_stdout_discarded() -> Iterator[None]:
+    """Descriptor 1 to /dev/null for the block, C's stdio flushed before it comes back (the merge report may
+    still sit in its buffer). The workcell's redirections live in ``workcell.core.native``; planning may not
+    import the workcell, and a package of its own for these lines would be a new boundary."""
     sys.stdout.flush()
     saved = os.dup(1)
     devnull = os.open(os.devnull, os.O_WRONLY)
     try:
         os.dup2(devnull, 1)
-        return p.loadURDF(str(urdf_path), basePosition=[float(v) for v in base_position_m],
-                          baseOrientation=[float(v) for v in base_orientation_xyzw], useFixedBase=True, flags=flags,
-                          physicsClientId=client)
+        yield
     finally:
-        with contextlib.suppress(OSError, AttributeError):  # the report may still sit in C's stdio buffer
+        with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL(None).fflush(None)
         os.dup2(saved, 1)
         os.close(saved)
@@ -120,92 +124,19 @@ def _link_frame(client: int, body: int, link: int, compute_kinematics: bool = Tr
     return p.getLinkState(body, link, computeForwardKinematics=compute_kinematics, physicsClientId=client)[4:6]
 
 
-@dataclass(frozen=True)
-class _Tree:
-    """A loaded body's kinematic tree by pybullet index (-1: the base): names, parents, joint types."""
-
-    link_names: dict[int, str]
-    joint_names: dict[int, str]
-    parents: dict[int, int]
-    joint_types: dict[int, int]
-
-    @classmethod
-    def read(cls, client: int, body: int) -> _Tree:
-        infos = [p.getJointInfo(body, j, physicsClientId=client) for j in range(p.getNumJoints(body,
-                                                                                             physicsClientId=client))]
-        links = {-1: p.getBodyInfo(body, physicsClientId=client)[0].decode()}
-        links.update({int(i[0]): i[12].decode() for i in infos})
-        return cls(links, {int(i[0]): i[1].decode() for i in infos}, {int(i[0]): int(i[16]) for i in infos},
-                   {int(i[0]): int(i[2]) for i in infos})
-
-    def carrier(self, link: int, names: set[str]) -> str:
-        """The name of the nearest link at or above ``link`` whose name is in ``names``, going up fixed
-        joints only (where ``URDF_MERGE_FIXED_LINKS`` puts a link)."""
-        while self.link_names[link] not in names and link != -1 and self.joint_types[link] == p.JOINT_FIXED:
-            link = self.parents[link]
-        if self.link_names[link] not in names:
-            raise ValueError(f"link {self.link_names[link]!r} is not in the twin")
-        return self.link_names[link]
-
-    def root(self, link: int, joints: set[int]) -> int:
-        """The nearest link at or above ``link`` that is the child of one of ``joints`` (-1: the base)."""
-        while link != -1 and link not in joints:
-            link = self.parents[link]
-        return link
+def kinematic_tree_of(client: int, body: int) -> KinematicTree:
+    """The kinematic tree of a loaded body (names, parents, joint types), read once from pybullet: the one
+    reader of a body's parent map, for the robot, its hand and the planning checker."""
+    infos = [p.getJointInfo(body, j, physicsClientId=client) for j in range(p.getNumJoints(body,
+                                                                                         physicsClientId=client))]
+    return KinematicTree.from_joint_infos(p.getBodyInfo(body, physicsClientId=client)[0], infos)
 
 
-class PlanningWorldLike(Protocol):
-    """What :class:`CollisionChecker` needs of a separate planning world (``workcell.planning_world``)."""
-
-    client: int
-    twin_id: int
-    clearance_m: float
-    sim_body_of: dict[int, int]
-
-    def refresh(self) -> None: ...
-
-
-@dataclass(frozen=True)
-class TargetAllowance:
-    """Contacts with ``body_id`` are allowed while the TCP is within ``radius_m`` of ``position_m``.
-
-    This is how the target fruit is allowed in the last centimetres of the approach only.
-    """
-
-    body_id: int
-    position_m: tuple[float, float, float]
-    radius_m: float
-
-
-class Contact:
-    """One reported twin contact, as a named record (``pybullet.getContactPoints`` fields used here)."""
-
-    __slots__ = ("body_b", "distance_m", "link_a", "link_b")
-
-    def __init__(self, raw: Sequence[Any]) -> None:
-        self.body_b = int(raw[2])
-        self.link_a = int(raw[3])
-        self.link_b = int(raw[4])
-        self.distance_m = float(raw[8])
-
-
-def _robot_parts(robot: Any) -> tuple[int, int, Sequence[int], str, Any]:
-    """(client, body_id, arm joint indices, tcp link name, urdf path) from a ``workcell.robot.Robot``."""
-    return robot.client, robot.body_id, tuple(robot.arm_joint_indices), robot.spec.tcp_link, robot.spec.urdf_path
-
-
-def _rotate(quat_xyzw: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Rotate vectors ``v`` (n x 3) by unit quaternions (n x 4, xyzw), row by row."""
-    u, w = quat_xyzw[:, :3], quat_xyzw[:, 3:4]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
-
-
-class CollisionChecker:
+class CollisionChecker(CheckerBase):
     """``is_valid(q)`` for the robot's arm q against itself (minus SRDF pairs) and the obstacles.
 
     ``obstacle_body_ids``: bodies that count (None: every body but the robot). ``disabled_pairs``:
-    link-name pairs to ignore (``workcell.robot.disabled_collision_pairs(srdf)``). ``allowed_body_ids``:
+    link-name pairs to ignore (``workcell.robot.arm.disabled_collision_pairs(srdf)``). ``allowed_body_ids``:
     bodies whose contacts never count (e.g. the fruit held in the hand). ``margin_m``: a state is
     invalid when any counted pair is closer than this; in the simulated world Bullet reports
     penetrations only, so it has no effect there. ``world``: check in that planning world instead (its
@@ -228,39 +159,8 @@ class CollisionChecker:
         world: PlanningWorldLike | None = None,
         obstacle_slack_m: float = 0.0,
     ) -> None:
-        rclient, self._robot_id, robot_arm_joints, tcp_link, urdf_path = _robot_parts(robot)
-        if rclient != client:
-            raise ValueError("the robot lives on another pybullet client")
-        if not margin_m >= 0.0:
-            raise ValueError(f"margin_m must be >= 0, got {margin_m!r}")
-        self.world = world
-        self.sim_client = client
-        """The simulated world's client (the real robot is read there, never written)."""
-        self.client = client if world is None else world.client
-        """The client the twin lives on: the simulated world's, or the planning world's."""
-        self.clearance_m = 0.0 if world is None else float(world.clearance_m)
-        """Guaranteed distance of valid states from the obstacles (the planning world's inflation)."""
-        if world is not None and margin_m > self.clearance_m + 1e-12:
-            raise ValueError(f"margin_m {margin_m} exceeds the planning world's clearance {self.clearance_m}: "
-                             "build the world with a larger clearance_m")
-        if not 0.0 <= obstacle_slack_m <= self.clearance_m:
-            raise ValueError(f"obstacle_slack_m must be within [0, the planning world's clearance "
-                             f"{self.clearance_m}], got {obstacle_slack_m!r}")
-        self.obstacle_slack_m = float(obstacle_slack_m)
-        # in a planning world the margin is in the geometry (inflated obstacles), contacts are penetrations
-        self.margin_m = float(margin_m) if world is None else 0.0
-        self._sim_body_of: dict[int, int] = {} if world is None else dict(world.sim_body_of)
-        self._dof = len(robot_arm_joints)
-        self.lower = np.array(robot.arm_lower, dtype=float)
-        self.upper = np.array(robot.arm_upper, dtype=float)
-        self._lower_list = (self.lower - 1e-9).tolist()
-        self._upper_list = (self.upper + 1e-9).tolist()
-        self._twin_at: list[float] | None = None
-        self.obstacle_body_ids = None if obstacle_body_ids is None else frozenset(int(b) for b in obstacle_body_ids)
-        self.allowed_body_ids = frozenset(int(b) for b in allowed_body_ids)
-        self.target = target
-        self.checks = 0
-        self._session_depth = 0
+        robot_arm_joints, tcp_link, urdf_path, robot_tree = self._init_rules(
+            client, robot, obstacle_body_ids, allowed_body_ids, margin_m, target, world, obstacle_slack_m)
 
         frame_pos, frame_orn = base_link_frame(client, self._robot_id)
         if world is None:
@@ -277,26 +177,10 @@ class CollisionChecker:
         self._base_orn = tuple(base_orn)
         if world is not None:  # the world's twin stands on the robot's base for good: nothing else moves there
             p.resetBasePositionAndOrientation(self.twin_id, base_pos, base_orn, physicsClientId=client)
-        twin = _Tree.read(client, self.twin_id)
+        twin = kinematic_tree_of(client, self.twin_id)
         n = len(twin.joint_names)
-        robot_tree = _Tree.read(self.sim_client, self._robot_id)  # the URDF's own links (nothing merged)
-        self._link_names = dict(twin.link_names)
-        self._link_index = {name: idx for idx, name in self._link_names.items()}
-        twin_joint = {name: j for j, name in twin.joint_names.items()}
-        # the twin's joints by the simulated robot's indices (they differ once fixed links are merged)
-        self._twin_joint_of = {j: twin_joint[name] for j, name in robot_tree.joint_names.items() if name in twin_joint}
-        self._arm_joints = [self._twin_joint_of[j] for j in robot_arm_joints]
-        # every URDF link -> the twin link that carries it: itself, or the one it was merged into
-        self._twin_link_of = {name: self._link_index[robot_tree.carrier(link, set(self._link_index))]
-                              for link, name in robot_tree.link_names.items()}
-        self.merged_links = {self._link_names[t]: tuple(name for name, into in self._twin_link_of.items() if into == t)
-                             for t in self._link_names}
-        """Twin link name -> the URDF links it carries (itself first)."""
-        self._tcp_link = self._twin_link_of[tcp_link]
-        self._robot_tree = robot_tree
+        self._map_twin(twin, robot_tree, robot_arm_joints, tcp_link)
         self._tcp_offset = self._offset_on_twin_link(tcp_link)
-        self._twin_tree = twin
-        self._parents = dict(twin.parents)
         self._ignored_self = self._ignored_self_pairs(disabled_pairs, robot_tree, set(robot_arm_joints))
 
         # pairs that never count are not computed at all (the hand's links overlap all the time)
@@ -321,10 +205,9 @@ class CollisionChecker:
             p.setJointMotorControlArray(self.twin_id, movable, p.VELOCITY_CONTROL,
                                         targetVelocities=[0.0] * len(movable), forces=[1e6] * len(movable),
                                         physicsClientId=client)
-        self._hand_links = frozenset(link for link in self._link_names if self._rigid_root(link) == self._arm_joints[-1])
         if world is not None:
             for link in self._link_names:
-                fixed = self._rigid_root(link) == -1
+                fixed = self.rigid_root(link) == -1
                 p.setCollisionFilterGroupMask(self.twin_id, link, GROUP_TWIN_BASE if fixed else GROUP_TWIN_MOVING,
                                               MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING, physicsClientId=client)
         self._attached_id: int | None = None
@@ -333,50 +216,19 @@ class CollisionChecker:
         self._revolute = [twin.joint_types[j] == p.JOINT_REVOLUTE for j in self._arm_joints]
         self._joint_axes_array = np.array([p.getJointInfo(self.twin_id, j, physicsClientId=client)[13]
                                            for j in self._arm_joints], dtype=float)  # child frames
-        spheres_links = [link for link in self._link_names if link != -1 and self._rigid_root(link) != -1]
-        self._downstream_links = {j: [link for link in spheres_links if self._is_downstream(link, j)]
-                                  for j in self._arm_joints}
         self._attached_radius_m = 0.0
         self._home_q = np.array([s[0] for s in p.getJointStates(self._robot_id, list(robot_arm_joints),
                                                                 physicsClientId=self.sim_client)])
 
     # --- set-up helpers ---------------------------------------------------------------------------------
 
-    def _ignored_self_pairs(self, disabled_pairs: Iterable[frozenset[str]], robot_tree: _Tree,
+    def _ignored_self_pairs(self, disabled_pairs: Iterable[frozenset[str]], robot_tree: KinematicTree,
                             robot_arm_joints: set[int]) -> frozenset:
-        """Twin link-index pairs whose contacts never count.
-
-        The rules are the URDF's, link by link: a pair of URDF links is ignored when the SRDF disables it,
-        when no arm joint lies between them (the hand's links, rigid to each other at any preshape), or when
-        one is the other's parent. A twin link carries one or more URDF links (:attr:`merged_links`), so a
-        twin pair is ignored when every pair of URDF links with collision geometry it carries is ignored,
-        and always when the two twin links are parent and child (pybullet excludes those itself). Such a
-        pair can carry URDF pairs that were checked (the base against the rack bins, over the lift; the
-        bins against the shoulder, over the pan): ``tests/test_planning_pybullet.py`` checks that those
-        never touch over the joint between them.
-        """
-        disabled = {frozenset(pair) for pair in disabled_pairs}
-        names = robot_tree.link_names
-        geometry = {link for link in names
+        """Twin link-index pairs whose contacts never count (:func:`planning.checker_model.ignored_self_pairs`)."""
+        geometry = {link for link in robot_tree.link_names
                     if p.getCollisionShapeData(self._robot_id, link, physicsClientId=self.sim_client)}
-
-        def ignored_in_urdf(a: int, b: int) -> bool:
-            return (frozenset((names[a], names[b])) in disabled
-                    or robot_tree.root(a, robot_arm_joints) == robot_tree.root(b, robot_arm_joints)
-                    or robot_tree.parents.get(a) == b or robot_tree.parents.get(b) == a)
-
-        carried: dict[int, list[int]] = {}
-        for link, name in names.items():
-            if link in geometry:
-                carried.setdefault(self._twin_link_of[name], []).append(link)
-        ignored = set()
-        links = list(self._link_names)
-        for i, a in enumerate(links):
-            for b in links[i + 1:]:
-                if (self._parents.get(a) == b or self._parents.get(b) == a
-                        or all(ignored_in_urdf(x, y) for x in carried.get(a, ()) for y in carried.get(b, ()))):
-                    ignored.add(frozenset((a, b)))
-        return frozenset(ignored)
+        return ignored_self_pairs(disabled_pairs, robot_tree, robot_arm_joints, geometry, self._twin_link_of,
+                                  self._link_names, self._twin_tree)
 
     def _offset_on_twin_link(self, link_name: str) -> tuple[tuple, tuple] | None:
         """The fixed pose of URDF link ``link_name`` in the frame of the twin link that carries it
@@ -396,18 +248,6 @@ class CollisionChecker:
         if offset is None:
             return pos, orn
         return p.multiplyTransforms(pos, orn, *offset, physicsClientId=self.client)
-
-    def _is_downstream(self, link: int, joint: int) -> bool:
-        """True when ``joint`` (a child link's index) is ``link`` or one of its ancestors."""
-        while link != -1:
-            if link == joint:
-                return True
-            link = self._parents[link]
-        return False
-
-    def _rigid_root(self, link: int) -> int:
-        """The nearest arm joint at or above ``link`` (-1: the base): links with the same root never move apart."""
-        return self._twin_tree.root(link, set(self._arm_joints))
 
     # --- keeping the twin like the robot ------------------------------------------------------------------
 
@@ -515,25 +355,6 @@ class CollisionChecker:
 
     # --- the check ---------------------------------------------------------------------------------------
 
-    def _counted(self, c: Contact, margin_m: float) -> bool:
-        if c.distance_m >= margin_m:
-            return False
-        if c.body_b == self.twin_id:
-            return frozenset((c.link_a, c.link_b)) not in self._ignored_self
-        if c.body_b == self._attached_id:
-            return False  # the held fruit against the robot carrying it
-        if c.distance_m >= -self.obstacle_slack_m:
-            return False
-        body = self._sim_body_of.get(c.body_b, c.body_b) if self.world is not None else c.body_b
-        if (self.world is None and body == self._robot_id) or body in self.allowed_body_ids:
-            return False
-        if self.obstacle_body_ids is not None and body not in self.obstacle_body_ids:
-            return False
-        if self.target is not None and body == self.target.body_id:
-            tcp = np.array(self._tcp()[0])
-            return bool(np.linalg.norm(tcp - np.asarray(self.target.position_m)) > self.target.radius_m)
-        return True
-
     def contacts(self, q: Sequence[float], margin_m: float | None = None) -> list[tuple[str, str | int]]:
         """The counted contacts at ``q`` as (twin link name, other link name or body id): for diagnostics."""
         margin = self.margin_m if margin_m is None else margin_m
@@ -548,35 +369,6 @@ class CollisionChecker:
                          else self._sim_body_of.get(c.body_b, c.body_b))
                 out.append((self._link_names[c.link_a], other))
         return out
-
-    def is_valid(self, q: Sequence[float]) -> bool:
-        """True when arm configuration ``q`` is within limits and free of counted contacts (with margin)."""
-        return self._check(q, self.margin_m)
-
-    def is_valid_exact(self, q: Sequence[float]) -> bool:
-        """As :meth:`is_valid` without the safety margin (for re-checking a finished path).
-
-        In a planning world the margin is the inflated geometry itself, so this is :meth:`is_valid`
-        (conservative: a state valid here is at least ``clearance_m`` from the real obstacles).
-        """
-        return self._check(q, 0.0)
-
-    def _check(self, q: Sequence[float], margin_m: float) -> bool:
-        # The hot path of planning (~0.1-0.2 ms, thousands per plan): plain Python on 7 floats is faster
-        # than numpy here. NaN fails both comparisons, so non-finite values are rejected too.
-        values = q.tolist() if isinstance(q, np.ndarray) else [float(v) for v in q]
-        if len(values) != self._dof or isinstance(values[0], list):
-            return False
-        for v, lo, hi in zip(values, self._lower_list, self._upper_list, strict=True):
-            if not lo <= v <= hi:
-                return False
-        self.checks += 1
-        if self.world is not None or self._session_depth > 0:  # the twin is in place (always, in a world)
-            return self._check_placed(values, margin_m)
-        with self.session():
-            ok = self._check_placed(values, margin_m)
-        self._twin_at = None  # parked again
-        return ok
 
     def _check_placed(self, values: list[float], margin_m: float) -> bool:
         client = self.client
@@ -593,17 +385,6 @@ class CollisionChecker:
                 if r[8] < margin_m and self._counted_attached(int(r[2]), r[8]):
                     return False
         return True
-
-    def _counted_attached(self, body_b: int, distance_m: float) -> bool:
-        if body_b == self.twin_id or distance_m >= -self.obstacle_slack_m:
-            return False
-        if self.world is not None:
-            body_b = self._sim_body_of.get(body_b, body_b)
-        elif body_b == self._robot_id:
-            return False
-        if body_b in self.allowed_body_ids:
-            return False
-        return self.obstacle_body_ids is None or body_b in self.obstacle_body_ids
 
     # --- kinematics on the twin (no effect on the real robot) ----------------------------------------
 
@@ -638,26 +419,14 @@ class CollisionChecker:
             )
         return np.clip(np.array([full[k] for k in self._arm_dof_slots]), self.lower, self.upper)
 
-    def lever_arms_m(self) -> np.ndarray:
-        """Per arm joint, an upper bound of the distance from its axis to any point of the links it moves.
-
-        Between two arm joints the links are rigid, so the distance from one arm joint's origin to the next
-        is a constant; a point of link ``l`` is at most (the sum of those constant hops from joint ``j``
-        down to ``l``'s nearest arm joint) + (the radius of ``l``'s collision geometry about that joint)
-        from joint ``j``, in every configuration. Maximised over the downstream links (the hand at its
-        current shape). Prismatic joints get 1 (they move every downstream point by their own travel).
-        """
-        with self.session():
-            return self._lever_arms_here()
-
-    def _link_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def link_spheres(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Per link with collision geometry: (link index, bounding-sphere centre in the link frame, radius)."""
         if self._spheres is None:
             links, centres, radii = [], [], []
             with self.session():
                 self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
                 for link in self._link_names:
-                    if link == -1 or self._rigid_root(link) == -1:
+                    if link == -1 or self.rigid_root(link) == -1:
                         continue  # fixed to the base: never moves
                     lo, hi = p.getAABB(self.twin_id, link, physicsClientId=self.client)
                     if not np.all(np.isfinite(lo)) or np.allclose(lo, hi):
@@ -685,7 +454,7 @@ class CollisionChecker:
         posture, which holds at every posture). Prismatic joints get 1. The motion validator of
         :func:`planning.plan` turns this into a provable travel bound over a motion (``lever_arms_at_m``).
         """
-        links, centres, radii = self._link_spheres()
+        links, centres, radii = self.link_spheres()
         values = np.asarray(q, dtype=float)
         with self.session():
             self.set_twin_q(values)
@@ -694,27 +463,15 @@ class CollisionChecker:
         pos = np.array([s[4] for s in states])
         quat = np.array([s[5] for s in states])
         joint_pos, link_pos = pos[: self._dof], pos[self._dof:]
-        world_centres = link_pos + _rotate(quat[self._dof:], centres)
-        axes = _rotate(quat[: self._dof], self._joint_axes_array)
-        arms = np.ones(self._dof)
+        world_centres = link_pos + Rotation.from_quat(quat[self._dof:]).apply(centres)
+        axes = Rotation.from_quat(quat[: self._dof]).apply(self._joint_axes_array)
         held_centre = None
         if self._attached_id is not None:  # the held fruit moves with the hand: its points count too
             tcp = self._tcp()
             held_centre = np.array(p.multiplyTransforms(tcp[0], tcp[1], self._attached_offset.tolist(), (0, 0, 0, 1),
                                                         physicsClientId=self.client)[0])
-        for k in range(self._dof):
-            if not self._revolute[k]:
-                continue
-            axis = axes[k]
-            centres_k, radii_k = world_centres[self._downstream[k]], radii[self._downstream[k]]
-            if held_centre is not None:
-                centres_k = np.vstack([centres_k, held_centre])
-                radii_k = np.append(radii_k, self._attached_radius_m)
-            rel = centres_k - joint_pos[k]
-            along = rel @ axis
-            dist = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel) - along * along, 0.0))
-            arms[k] = float(np.max(dist + radii_k)) if len(dist) else 1e-6
-        return np.maximum(arms, 1e-6)
+        return axis_lever_arms(joint_pos, axes, self._revolute, world_centres, radii, self._downstream,
+                               held_centre, self._attached_radius_m)
 
     def _lever_arms_here(self) -> np.ndarray:
         self.set_twin_q(np.clip(np.zeros(self._dof), self.lower, self.upper))
@@ -745,71 +502,9 @@ class CollisionChecker:
                 far = max(far, float(np.linalg.norm(centre - point)) + r)
             return far
 
-        arm_set = set(self._arm_joints)
-        arms = np.zeros(self._dof)
-        for k, joint in enumerate(self._arm_joints):
-            if p.getJointInfo(self.twin_id, joint, physicsClientId=self.client)[2] == p.JOINT_PRISMATIC:
-                arms[k] = 1.0
-                continue
-            best = 0.0
-            for link in range(n):
-                hops, cur = [], link
-                while cur != -1 and cur != joint:
-                    if cur in arm_set:
-                        hops.append(cur)
-                    cur = self._parents[cur]
-                if cur != joint:
-                    continue  # not downstream of this joint
-                chain = [joint, *reversed(hops)]
-                length = sum(float(np.linalg.norm(origin[c1] - origin[c0])) for c0, c1 in zip(chain[:-1], chain[1:],
-                                                                                               strict=True))
-                best = max(best, length + reach_about(link, origin[chain[-1]]))
-            arms[k] = best
-        return arms
-
-    def tcp_position_m(self, q: Sequence[float]) -> np.ndarray:
-        """World TCP position (m) at arm configuration ``q`` (for the fine path re-check).
-
-        The re-check asks for the TCP of the state it has just checked: the twin still stands there (see
-        :meth:`_check`), so only the forward kinematics of the TCP link is read.
-        """
-        q = np.asarray(q, dtype=float)
-        if self._twin_at is not None and q.tolist() == self._twin_at:  # the twin still stands at q
-            return np.array(self._tcp(compute_kinematics=True)[0])
-        return self.tcp_pose(q)[0]
-
-    def default_motion_step_m(self) -> float:
-        """The motion step that is safe with this checker's geometry.
-
-        Without clearance: 1 cm of robot-point travel, less than the thinnest wood (the 12 mm spurs), so
-        no link steps across a branch (it may graze one between checked states). With a planning world's
-        clearance ``c``: ``max(1 cm, 2 c)`` capped at :data:`MAX_MOTION_STEP_M`: every robot point between
-        two checked states is within ``c`` of one of them, so it stays clear of the real obstacles.
-        """
-        return float(min(MAX_MOTION_STEP_M, max(DEFAULT_MOTION_STEP_M, 2.0 * self.clearance_m)))
-
-    def plan_options(self, motion_step_m: float | None = None, window_rad: float | None = math.pi,
-                     verify_tcp_step_m: float = 0.005, state_lever_arms: bool = False) -> dict[str, Any]:
-        """Keyword arguments for :func:`planning.plan` that fit this checker.
-
-        ``plan(start, goal, checker.is_valid, checker.lower, checker.upper, **checker.plan_options())``
-        plans in the lever-arm metric, checks motions so no robot point moves more than ``motion_step_m``
-        between checked states (default :meth:`default_motion_step_m`), and re-checks the result (without
-        margin; in a planning world, against the inflated geometry) so the TCP moves at most
-        ``verify_tcp_step_m`` between checked states. ``state_lever_arms`` adds :meth:`lever_arms_at` (the
-        tighter, state-dependent travel bound): measured on the apple reach queries it saves ~11 % of the
-        checks but costs more CPU than it saves (one forward-kinematics pass per tree state), so it is off.
-        """
-        if motion_step_m is None:
-            motion_step_m = self.default_motion_step_m()
-        if self._lever_arms is None:
-            self._lever_arms = self.lever_arms_m()
-        options = {"lever_arms_m": self._lever_arms, "motion_step_m": motion_step_m, "window_rad": window_rad,
-                   "verify_is_valid": self.is_valid_exact, "tcp_position_m": self.tcp_position_m,
-                   "verify_tcp_step_m": verify_tcp_step_m}
-        if state_lever_arms:
-            options["lever_arms_at_m"] = self.lever_arms_at
-        return options
+        prismatic = [p.getJointInfo(self.twin_id, joint, physicsClientId=self.client)[2] == p.JOINT_PRISMATIC
+                     for joint in self._arm_joints]
+        return chain_lever_arms(self._arm_joints, prismatic, self._twin_tree, origin, reach_about)
 
     # --- lifetime ----------------------------------------------------------------------------------------
 

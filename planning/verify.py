@@ -10,6 +10,7 @@ never moves more than ``tcp_step_m`` between two checks, whatever the configurat
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -44,6 +45,24 @@ def joint_step_for_tcp(tcp_step_m: float, lever_arms_m: Sequence[float]) -> floa
     if not math.isfinite(norm) or norm <= 0.0:
         raise ValueError("lever_arms_m must contain a positive finite value")
     return tcp_step_m / norm
+
+
+@functools.lru_cache(maxsize=512)
+def bisection_fractions(n: int) -> np.ndarray:
+    """The interior fractions k/n (k = 1..n-1) in bisection order: the middle first, then the quarters..."""
+    order: list[int] = []
+    queue = [(1, n - 1)]
+    while queue:
+        lo, hi = queue.pop(0)
+        if lo > hi:
+            continue
+        mid = (lo + hi) // 2
+        order.append(mid)
+        queue.append((lo, mid - 1))
+        queue.append((mid + 1, hi))
+    fractions = np.array(order, dtype=float) / n
+    fractions.setflags(write=False)
+    return fractions
 
 
 def recheck_path(
@@ -101,8 +120,6 @@ def recheck_path_tcp(
     fewer checks for the same guarantee. ``tcp_position_m`` is asked right after the state was checked (a
     checker can answer from the same pass). A stretch still too long after ``max_depth`` splits fails.
     """
-    from planning.ompl_planner import bisection_fractions
-
     path_q = np.asarray(path_q, dtype=float)
     if len(path_q) == 0:
         return PathCheck(ok=False, checks=0)

@@ -55,7 +55,7 @@ def _tanh(z: np.ndarray) -> np.ndarray:
         return 1.0 - 2.0 / (np.exp(2.0 * z) + 1.0)
 
 
-def _loss_grad(x: np.ndarray, t: np.ndarray, weight: np.ndarray):
+def loss_and_gradient(x: np.ndarray, t: np.ndarray, weight: np.ndarray):
     """Half the weighted mean squared error of B networks and its exact gradient.
 
     ``weight`` (B, n) is 1 for a row in problem b's training set and 0 for its held-out row; the
@@ -148,7 +148,7 @@ def _train_all(xs: np.ndarray, t: np.ndarray, inits: np.ndarray, epochs: Sequenc
     weight[np.arange(n), np.arange(n)] = 0.0  # fold i leaves row i out
     weight = np.repeat(weight, len(inits), axis=0)
     theta0 = np.tile(inits, (n + 1, 1))
-    loss_grad = _loss_grad(xs, t, weight)
+    loss_grad = loss_and_gradient(xs, t, weight)
     out = {}
     everyone = np.arange(len(theta0))
     for epoch, theta in scg.minimise(loss_grad, theta0, epochs).items():
@@ -170,7 +170,7 @@ def fit(x: np.ndarray, y: np.ndarray, input_low: np.ndarray, input_high: np.ndar
     xs = proto._scale(np.asarray(x, dtype=np.float64))
     t = (np.asarray(y, dtype=np.float64) - _Y_MID) / _Y_HALF
     inits = _initialisations(xs.shape[1], restarts, seed)
-    loss_grad = _loss_grad(xs, t, np.ones((restarts, len(t))))
+    loss_grad = loss_and_gradient(xs, t, np.ones((restarts, len(t))))
     theta = scg.minimise(loss_grad, inits, [iterations])[iterations]
     loss, _ = loss_grad(theta, np.arange(restarts))
     return BPNetwork(theta[int(np.argmin(loss))], input_low, input_high, restarts, iterations)

@@ -33,7 +33,8 @@ def round_to_configuration(value: np.ndarray) -> np.ndarray:
                    CONFIGURATIONS[-1]).astype(np.int64)
 
 
-def _design(x: np.ndarray, centres: np.ndarray, spread: float) -> np.ndarray:
+def design_matrix(x: np.ndarray, centres: np.ndarray, spread: float) -> np.ndarray:
+    """The hidden layer's response: row i, column j is the unit centred on ``centres[j]`` at ``x[i]``."""
     d = np.sqrt(np.maximum(((x[:, None, :] - centres[None, :, :]) ** 2).sum(axis=-1), 0.0))
     return np.exp(-((_B_AT_UNIT_SPREAD / spread) * d) ** 2)
 
@@ -64,7 +65,7 @@ def grow(x: np.ndarray, y: np.ndarray, spread: float, max_units: int | None = No
     y = np.asarray(y, dtype=np.float64)
     n = len(y)
     max_units = n if max_units is None else min(max_units, n)
-    design = _design(x, x, spread)  # column j: response of a unit centred on row j, at every row
+    design = design_matrix(x, x, spread)  # column j: response of a unit centred on row j, at every row
     p = design.copy()
     dd = float(y @ y)
     left = list(range(n))
@@ -104,7 +105,7 @@ def grow(x: np.ndarray, y: np.ndarray, spread: float, max_units: int | None = No
 def output_layer(x: np.ndarray, y: np.ndarray, used: Sequence[int], spread: float) -> tuple[np.ndarray, float]:
     """Least-squares output weights and bias of the units centred on rows ``used`` of ``x``."""
     x = np.asarray(x, dtype=np.float64)
-    return _solve_linear(_design(x, x[list(used)], spread), np.asarray(y, dtype=np.float64))
+    return _solve_linear(design_matrix(x, x[list(used)], spread), np.asarray(y, dtype=np.float64))
 
 
 def stop_index(steps: Sequence[GrowthStep], goal: float) -> int:
@@ -134,7 +135,7 @@ class RBFNetwork:
     def value(self, x: np.ndarray) -> np.ndarray | float:
         """The real-valued output; ``x`` is (k,) or (m, k)."""
         x = np.asarray(x, dtype=np.float64)
-        out = _design(np.atleast_2d(x), self.centres, self.spread) @ self.weights + self.bias
+        out = design_matrix(np.atleast_2d(x), self.centres, self.spread) @ self.weights + self.bias
         return float(out[0]) if x.ndim == 1 else out
 
     def predict(self, x: np.ndarray) -> np.ndarray | int:
@@ -180,7 +181,7 @@ def select(x: np.ndarray, y: np.ndarray, spreads: Sequence[float] = SPREAD_GRID,
     n = len(y)
     results: list[LooResult] = []
     for spread in spreads:
-        design = _design(x, x, spread)  # every unit's response at every row; folds take slices
+        design = design_matrix(x, x, spread)  # every unit's response at every row; folds take slices
         full_steps = grow(x, y, spread)
         fold_steps = []
         for i in range(n):

@@ -1,15 +1,14 @@
-"""Shared fixtures: an explicit pybullet client per test, and a helper to run the CLI in a subprocess."""
+"""Shared fixtures: an explicit pybullet client per test, and the CLI runner (:mod:`tests.helpers.cli`).
+
+``tests`` is a package (``tests/__init__.py``), so pytest puts the repository root on ``sys.path`` and
+the helpers are imported as ``tests.helpers.*`` from any working directory.
+"""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
-from pathlib import Path
-
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+from tests.helpers.cli import run_cli
 
 
 @pytest.fixture
@@ -23,15 +22,6 @@ def client():
     finally:
         if p.isConnected(physicsClientId=cid):
             p.disconnect(physicsClientId=cid)
-
-
-def run_cli(*args: str, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:
-    """Run ``workcell ARGS`` as a user would, in a subprocess; returns the completed process."""
-    env = dict(os.environ, CI="1")
-    return subprocess.run(
-        [sys.executable, "-m", "workcell.cli", *args],
-        capture_output=True, text=True, cwd=cwd or REPO, env=env, timeout=timeout, check=False,
-    )
 
 
 @pytest.fixture

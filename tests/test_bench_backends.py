@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import pytest
-from conftest_bench import small_scenario, without_wall_clock
 
-from workcell.bench_runner import RunnerConfig, run_seeds, scenario_episode
+from tests.helpers.bench import small_scenario, without_wall_clock
+from workcell.bench.runner import RunnerConfig, run_seeds, scenario_episode
 
 SEEDS = [0, 1]
 

@@ -15,8 +15,10 @@ import sys
 import time
 
 import pytest
-from conftest import REPO, run_cli
-from conftest_bench import small_scenario
+
+from tests.helpers.bench import small_scenario
+from tests.helpers.cli import REPO, run_cli
+from workcell.core.errors import InputError
 
 EPISODES = 3
 
@@ -94,8 +96,8 @@ def test_bench_refuses_a_corrupt_or_foreign_database_untouched(tmp_path):
 
 
 def test_bench_refuses_a_database_of_another_scenario(tmp_path):
+    from workcell.bench.results_db import open_results_db
     from workcell.commands.bench import scenario_identity
-    from workcell.results_db import open_results_db
 
     db = tmp_path / "citrus.sqlite"
     open_results_db(db, scenario_identity("citrus")).close()
@@ -118,3 +120,43 @@ def test_bench_refuses_a_database_of_another_scenario(tmp_path):
 )
 def test_bench_bad_arguments_are_one_line_exit_2(args):
     _one_line_exit_2(run_cli(*args))
+
+
+def test_a_second_open_of_a_database_in_use_is_refused_and_freed_on_close(tmp_path):
+    from workcell.bench.results_db import open_results_db
+    from workcell.commands.bench import scenario_identity
+
+    path = tmp_path / "apple.sqlite"
+    identity = scenario_identity("apple")
+    first = open_results_db(path, identity)
+    with pytest.raises(InputError, match=r"in use by another bench \(pid \d+\)"):
+        open_results_db(path, identity)
+    first.close()
+    open_results_db(path, identity).close()  # the lock went with the first bench
+
+
+@pytest.mark.slow
+def test_two_benches_started_together_on_one_database_run_no_seed_twice(tmp_path):
+    """Real processes: one bench runs, the other exits 2 at once saying the file is in use; a bench after
+    them finds every seed stored once and runs nothing."""
+    scenario = small_scenario("apple", tmp_path)
+    db = tmp_path / "shared.sqlite"
+    env = dict(os.environ, CI="1")
+    cmd = [sys.executable, "-m", "workcell.cli", "bench", str(scenario), "--episodes", "2", "--workers", "1",
+           "--db", str(db)]
+    procs = [subprocess.Popen([*cmd, "--json", str(tmp_path / f"b{k}.json")], cwd=REPO, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+             for k in range(2)]
+    results = [(proc.wait(timeout=900), proc.stderr.read()) for proc in procs]
+    codes = sorted(code for code, _ in results)
+    assert codes == [0, 2], results
+    loser = next(err for code, err in results if code == 2)
+    lines = loser.strip().splitlines()
+    assert len(lines) == 1 and "in use by another bench" in lines[0] and str(db) in lines[0], loser
+    winner = next(err for code, err in results if code == 0)  # its workers' native banners stay quiet too
+    assert not [ln for ln in winner.splitlines() if ln.startswith(("pybullet build time", "EGL", "ven = "))], winner
+    assert [seed for seed, _ in _rows(db)] == [0, 1]
+    again = run_cli("bench", str(scenario), "--episodes", "2", "--workers", "1", "--db", str(db),
+                    "--json", str(tmp_path / "again.json"))
+    assert again.returncode == 0, again.stderr
+    doc = json.loads((tmp_path / "again.json").read_text())
+    assert doc["episodes_run"] == 0 and doc["episodes_resumed"] == 2

@@ -6,14 +6,14 @@ import sqlite3
 
 import pytest
 
-from workcell.errors import InputError
-from workcell.results_db import DbIdentity, open_results_db
+from workcell.bench.results_db import DbIdentity, open_results_db
+from workcell.core.errors import InputError
 
 IDENTITY = DbIdentity(scenario="apple", scenario_digest="a" * 64, workcell_version="0.1.0")
 
 
 def _episode(seed: int) -> dict:
-    return {"seed": seed, "sim_time_s": 1.5, "wall_time_s": 0.1, "fruits": [], "stage_time_s": {}}
+    return {"seed": seed, "sim_time_s": 1.5, "wall_time_s": 0.1, "fruits": [], "stage_wall_time_s": {}}
 
 
 def test_episodes_survive_reopen_and_missing_seeds_are_the_rest(tmp_path):
@@ -30,6 +30,17 @@ def test_episodes_survive_reopen_and_missing_seeds_are_the_rest(tmp_path):
         (run,) = db.runs()
         assert (run.backend, run.workers, run.episodes) == ("process", 2, 2)
         assert run.elapsed_s >= 0.0
+
+
+def test_episodes_stored_before_the_wall_time_rename_read_in_todays_names(tmp_path):
+    path = tmp_path / "r.sqlite"
+    old = {"seed": 1, "sim_time_s": 1.5, "wall_time_s": 0.1, "fruits": [], "stage_time_s": {"planning": 0.05}}
+    with open_results_db(path, IDENTITY) as db:
+        db.start_run("process", 1)
+        db.add_episode(old)  # as a database written before the rename holds it
+    with open_results_db(path, IDENTITY) as db:
+        (episode,) = db.episodes()
+    assert episode["stage_wall_time_s"] == {"planning": 0.05} and "stage_time_s" not in episode
 
 
 def test_a_seed_is_never_stored_twice(tmp_path):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from conftest_bench import toy_episode
 
-from workcell.bench_runner import RunnerConfig, seed_schedule
+from tests.helpers.bench import toy_episode
+from workcell.bench.report import PLOTS, success_by_species_grade, write_report
+from workcell.bench.results_db import DbIdentity, open_results_db
+from workcell.bench.runner import RunnerConfig, seed_schedule
 from workcell.commands.bench import bench
-from workcell.errors import InputError
-from workcell.report import PLOTS, success_by_species_grade, write_report
-from workcell.results_db import DbIdentity, open_results_db
+from workcell.core.errors import InputError
 
 
 @pytest.fixture(scope="module")

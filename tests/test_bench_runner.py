@@ -1,18 +1,18 @@
 """The bench runner: seeds on worker processes or Dask give the same documents as running them in turn.
 
-The episodes here are ``conftest_bench.toy_episode``: real pybullet physics, small enough to run
+The episodes here are ``tests.helpers.bench.toy_episode``: real pybullet physics, small enough to run
 dozens of times; the real workcell episodes are exercised in ``test_bench_cli.py``.
 """
 
 from __future__ import annotations
 
 import pytest
-from conftest_bench import failing_episode, toy_episode, without_wall_clock
 
-from workcell.bench_runner import RunnerConfig, run_seeds, seed_schedule
+from tests.helpers.bench import failing_episode, toy_episode, without_wall_clock
+from workcell.bench.results_db import DbIdentity, open_results_db
+from workcell.bench.runner import RunnerConfig, run_seeds, seed_schedule
 from workcell.commands.bench import bench
-from workcell.errors import InputError
-from workcell.results_db import DbIdentity, open_results_db
+from workcell.core.errors import InputError
 
 SEEDS = list(range(10, 18))
 IDENTITY = DbIdentity(scenario="toy", scenario_digest="0" * 64, workcell_version="test")

@@ -1,7 +1,10 @@
 """The command-line contract: bad arguments give one line on stderr and exit code 2, never a traceback."""
 
+import json
+
 import pytest
-from conftest import run_cli
+
+from tests.helpers.cli import run_cli
 
 BAD_ARGS = [
     ("grasp", "--configuration", "7", "--object", "sphere", "--size", "0.07"),
@@ -48,3 +51,39 @@ def test_unwritable_outputs_are_refused_before_any_work(tmp_path):
         assert len(lines) == 1 and "Traceback" not in proc.stderr, (args, proc.stderr)
         assert proc.stdout == ""
     assert sorted(p.name for p in tmp_path.iterdir()) == ["taken"]  # nothing half-written
+
+
+def test_every_option_of_every_command_has_help_text():
+    import argparse
+
+    from workcell.cli import build_parser
+
+    def walk(parser, name):
+        for action in parser._actions:  # argparse has no public walk over its actions
+            if isinstance(action, argparse._SubParsersAction):
+                for sub_name, sub in action.choices.items():
+                    yield from walk(sub, f"{name} {sub_name}")
+            elif not isinstance(action, argparse._HelpAction):
+                yield name, action
+
+    silent = [f"{name} {'/'.join(a.option_strings) or a.dest}" for name, a in walk(build_parser(), "workcell")
+              if not (a.help or "").strip()]
+    assert silent == []
+
+
+NATIVE_CHATTER = ("EGL", "GL_", "ven = ", "Vendor = ", "Version = ", "Renderer = ", "Destroy EGL", "pybullet build time",
+                  "b3Printf", "argv[")
+
+
+@pytest.mark.parametrize(("command", "with_image"), [("scene", True), ("perceive", False)])
+def test_native_library_chatter_stays_off_the_terminal(cli, tmp_path, command, with_image):
+    """The EGL plugin's start-up and farewell lines and pybullet's banner: not on either stream, unless
+    --verbose; standard output carries the JSON document alone."""
+    args = [command, "apple", "--seed", "0", *(["--image", str(tmp_path / "x.png")] if with_image else [])]
+    proc = cli(*args, "--json", "-", timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    json.loads(proc.stdout)  # nothing but the document
+    chatter = [line for line in proc.stderr.splitlines() if line.startswith(NATIVE_CHATTER)]
+    assert chatter == [], proc.stderr
+    verbose = cli("-v", *args, "--json", str(tmp_path / "v.json"), timeout=300)
+    assert verbose.returncode == 0 and "EGL" in verbose.stderr

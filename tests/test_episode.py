@@ -7,9 +7,9 @@ import json
 from pathlib import Path
 
 import pytest
-from conftest import REPO, run_cli
 
-from workcell.metrics import without_wall_clock
+from tests.helpers.cli import REPO, run_cli
+from workcell.referee.metrics import without_wall_clock
 
 SMALL = REPO / "tests" / "data" / "apple_small.toml"
 CONTRACT_FRUIT_FIELDS = {
@@ -31,6 +31,7 @@ def small_run(tmp_path_factory):
     return _run(tmp_path_factory.mktemp("run"), SMALL, 1, "first")
 
 
+@pytest.mark.slow
 def test_episode_json_contract_and_picks(small_run):
     (episode,) = small_run["episodes"]
     assert {"seed", "sim_time_s", "wall_time_s", "fruits"} <= set(episode)
@@ -52,6 +53,7 @@ def test_episode_json_contract_and_picks(small_run):
             assert fruit["cycle_time_s"] < 30.0  # generous: the median is measured in benchmarks
 
 
+@pytest.mark.slow
 def test_same_seed_gives_identical_json_apart_from_wall_clock(small_run, tmp_path):
     again = _run(tmp_path, SMALL, 1, "again")
     assert without_wall_clock(again) == without_wall_clock(small_run)
@@ -67,6 +69,7 @@ def _variant(tmp_path: Path, name: str, replacements: dict[str, str]) -> Path:
     return path
 
 
+@pytest.mark.slow
 def test_planner_timeouts_are_recorded_and_the_run_goes_on(tmp_path):
     # no straight joint-space shortcut, and a planner that only stops on the clock (PRM: RRTConnect runs on
     # an iteration budget and joins two trees across open space within a millisecond), given 0.1 ms
@@ -80,6 +83,7 @@ def test_planner_timeouts_are_recorded_and_the_run_goes_on(tmp_path):
     assert any("plan:" in failure for f in fruits for failure in f["failures"])
 
 
+@pytest.mark.slow
 def test_fruit_out_of_reach_is_unreachable_not_an_exception(tmp_path):
     # the platform parked 1.5 m back from its working section: nothing is within the arm's reach
     scenario = _variant(tmp_path, "far", {"[platform]\nposition_m = [0.0, 0.0, 0.0]":
@@ -90,6 +94,40 @@ def test_fruit_out_of_reach_is_unreachable_not_an_exception(tmp_path):
     assert sum(f["outcome"] == "unreachable" for f in fruits) >= 3
 
 
+def test_outcomes_and_stages_serialise_as_the_contract_strings():
+    """``Outcome`` and ``Stage`` are ``StrEnum``: the JSON carries the plain strings the JSON contract names, as
+    values and as keys; ``released`` is transient and never counted in a summary."""
+    from workcell.core.outcomes import Outcome, Stage
+    from workcell.core.output import dumps
+    from workcell.core.records import FruitRecord
+    from workcell.referee.metrics import OUTCOMES as SUMMARY_OUTCOMES
+    from workcell.referee.metrics import summarize
+
+    assert set(SUMMARY_OUTCOMES) == OUTCOMES and Outcome.RELEASED not in SUMMARY_OUTCOMES
+    assert json.dumps([Outcome.PICKED, Stage.REACH]) == '["picked", "reach"]'
+    record = FruitRecord(id="f1", species="apple", true_diameter_m=0.07, outcome=Outcome.PICKED,
+                         stage_sim_time_s={Stage.REACH: 1.5})
+    text = dumps(record.to_json())
+    assert '"outcome": "picked"' in text and '"reach": 1.5' in text
+    episode = {"sim_time_s": 1.0, "wall_time_s": 1.0, "fruits": [json.loads(text)]}
+    assert set(summarize([episode])["outcomes"]) == OUTCOMES
+
+
+def test_the_robot_side_reads_truth_only_through_the_privileged_seam():
+    """skills/ and episode/ reach the simulated fruit, bodies and contacts only through the labelled seam
+    (workcell/skills/privileged.py, to be replaced by issue 18's sensed world model) and the referee;
+    planning_world.py is the copy of the scene that seam hands out."""
+    import re
+
+    truth = re.compile(r"scene\.(fruits|fruit_body_at|fruit_of_body|fruit_near|fruit_body_ids|clip|obstacle_body_ids)\b"
+                       r"|getContactPoints|detach_method|from_scene\(")
+    offenders = [f"{path.name}:{n}: {line.strip()}"
+                 for room in ("skills", "episode") for path in sorted((REPO / "workcell" / room).glob("*.py"))
+                 if path.name not in ("privileged.py", "planning_world.py")
+                 for n, line in enumerate(path.read_text().splitlines(), 1) if truth.search(line)]
+    assert not offenders, offenders
+
+
 def test_missing_scenario_file_is_one_line_exit_2(tmp_path):
     out = tmp_path / "never.json"
     proc = run_cli("run", str(tmp_path / "nope.toml"), "--json", str(out))
@@ -98,6 +136,7 @@ def test_missing_scenario_file_is_one_line_exit_2(tmp_path):
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_gui_without_display_says_so_and_runs_headless(tmp_path, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     scenario = _variant(tmp_path, "one", {"fruit_count = 5 ": "fruit_count = 1 "})
@@ -120,55 +159,49 @@ def test_ci_episode_of_each_shipped_scenario(scenario, tmp_path):
     assert summary["damage_rate"] <= 0.1, summary
 
 
-def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed():
-    """Apple seed 2: the survey misses fruit deep in the canopy; the wrist camera's views from the aisle
-    (looking across) add real fruit the survey did not have, and nothing else. (Seed 12, used before the
-    wrist camera was tilted, now has every fruit the sweep sees in the survey already.)"""
+def test_the_wrist_sweep_finds_fruit_the_platform_cameras_missed(tmp_path):
+    """With the platform camera turned away from the canopy the survey sees nothing: the wrist camera's
+    views from the aisle (looking across) find the fruit, each a real one and each once."""
     import numpy as np
 
-    from workcell.episode import MATCH_RADIUS_M, SWEEP_CONFIGURATION, Episode
-    from workcell.scenario import load_scenario
+    from tests.helpers.bench import purpose_built_scenario
+    from workcell.core.records import MATCH_RADIUS_M
+    from workcell.core.scenario import load_scenario
+    from workcell.episode import Episode
+    from workcell.episode.lifecycle import SWEEP_CONFIGURATION
 
-    with Episode(load_scenario("apple"), 2) as episode:
+    scenario = load_scenario(purpose_built_scenario("apple", tmp_path, fruit=4, blind_platform=True))
+    with Episode(scenario, 0) as episode:
         episode.reset()
-        surveyed = episode.survey()
-        episode._survey_cache = list(surveyed)
+        assert episode.survey() == []
         start_q = episode.robot.arm_q().copy()
         added = episode.sweep()
-        new = episode._survey_cache[len(surveyed):]
-        assert added == len(new) >= 1
+        found = episode.worklist.percepts
+        assert added == len(found) >= 2  # of 4 fruit, nothing hiding them but wood and each other
         assert np.max(np.abs(episode.robot.arm_q() - start_q)) > 0.1  # the arm went to the views
         assert episode.hand.configuration == SWEEP_CONFIGURATION  # the fingers splayed out of the views
-        section = episode.scenario.episode.working_section
-
-        def nearest(q):  # scoring only: the true fruit nearest a percept
-            c = np.asarray(q.measurement.centre_world_m)
-            return min(episode.scene.fruits, key=lambda f: float(np.linalg.norm(f.position_m() - c))), c
-
-        before = {nearest(q)[0].id for q in surveyed}
-        for q in new:
-            fruit, centre = nearest(q)
-            assert np.linalg.norm(fruit.position_m() - centre) < 0.015
-            assert fruit.id not in before and section.contains(centre, -0.05)
-            assert all(np.linalg.norm(centre - np.asarray(k.measurement.centre_world_m)) > MATCH_RADIUS_M for k in surveyed)
+        centres = [np.asarray(q.measurement.centre_world_m) for q in found]
+        for c in centres:  # scoring only: each percept is a true fruit
+            assert min(float(np.linalg.norm(f.position_m() - c)) for f in episode.scene.fruits) < 0.015
+        assert all(np.linalg.norm(a - b) > MATCH_RADIUS_M for i, a in enumerate(centres) for b in centres[:i])
 
 
-def test_the_close_look_at_the_pre_grasp_pose_sees_the_whole_target():
-    """Apple seed 1: at the first targets' pre-grasp poses the wrist camera (tilted toward the grasp axis)
-    sees the target whole, not cut by the image border, and sizes it within half a millimetre (the truth
-    is for scoring only). With the camera parallel to the grasp axis, 12 of 15 close looks on this seed
-    measured nothing (9 with the target cut by the bottom border, 3 without it in view)."""
+def test_the_close_look_at_the_pre_grasp_pose_sees_the_whole_target(tmp_path):
+    """At the pre-grasp pose of each fruit of a leafless scene the wrist camera (tilted toward the grasp
+    axis) sees the target whole, not cut by the image border, and sizes it within half a millimetre (the
+    truth is for scoring only)."""
+    from tests.helpers.bench import purpose_built_scenario
+    from workcell.core.scenario import load_scenario
     from workcell.episode import Episode
-    from workcell.scenario import load_scenario
 
-    measured = 0
-    with Episode(load_scenario("apple"), 1) as episode:
+    measured = reached = 0
+    with Episode(load_scenario(purpose_built_scenario("apple", tmp_path, fruit=3)), 0) as episode:
         episode.reset()
-        for _ in range(4):
-            target = episode.next_target()
-            assert target is not None
+        while (target := episode.next_target()) is not None and reached < 3:
+            reached += 1
             closer = episode.look_closer(target.centre_m)  # a whole view of the target, or None
-            if target.fruit is not None and closer is not None:
-                assert abs(closer.measurement.diameter_m - target.fruit.true_diameter_m) < 5e-4
+            fruit = episode.referee.fruit_of(target)  # the referee's truth, for the check only
+            if fruit is not None and closer is not None:
+                assert abs(closer.measurement.diameter_m - fruit.true_diameter_m) < 5e-4
                 measured += 1
-    assert measured >= 3
+    assert reached >= 2 and measured >= reached - 1

@@ -8,11 +8,11 @@ import sys
 import gymnasium
 import numpy as np
 import pytest
-from conftest import REPO
-from conftest_bench import small_scenario
 from gymnasium.utils.env_checker import check_env
 
 from scenarios import shipped_names
+from tests.helpers.bench import small_scenario
+from tests.helpers.cli import REPO
 from workcell.gym_env import ENV_ID, FruitPickEnv, register
 
 ROLLOUT_STEPS = 3
@@ -20,7 +20,7 @@ ROLLOUT_STEPS = 3
 
 @pytest.fixture(scope="module", params=shipped_names())
 def scenario(request, tmp_path_factory) -> str:
-    """Each shipped scenario, shrunk to two fruit (conftest_bench.small_scenario) to keep resets cheap."""
+    """Each shipped scenario, shrunk to two fruit (tests.helpers.bench.small_scenario) to keep resets cheap."""
     return str(small_scenario(request.param, tmp_path_factory.mktemp(request.param)))
 
 

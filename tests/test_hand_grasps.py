@@ -11,7 +11,7 @@ import sys
 
 import pytest
 
-from workcell.grasp_lab import GraspRequest, GraspResult, grasp_trial
+from workcell.lab.grasp_lab import GraspRequest, GraspResult, grasp_trial
 
 GOLF_BALL_KG = 0.046  # a golf ball: 42.7 mm, 45.9 g (the 30 mm sphere of the issue at a golf ball's mass)
 PILL_KG = 0.003  # a 10 x 20 mm pill/coin-like cylinder of ~1.9 g/cm3 weighs ~3 g
@@ -96,8 +96,8 @@ def test_close_settles_fast_and_gently_on_an_apple_sized_sphere():
 def test_preshape_reaches_every_track_position():
     import pybullet as p
 
-    from workcell.robot import Robot
-    from workcell.sim import Simulation
+    from workcell.core.sim import Simulation
+    from workcell.robot.arm import Robot
 
     client = p.connect(p.DIRECT)
     try:
@@ -161,16 +161,17 @@ def test_a_fruit_wedged_in_the_open_hand_is_let_go_in_a_wider_open_shape():
     """The release shape splays the proximal phalanges out (envelop) and differs from the grasp's."""
     import pybullet as p
 
-    from workcell.hand import CONFIGURATIONS, ENVELOP, release_configuration
-    from workcell.robot import Robot
+    from workcell.robot.arm import Robot
+    from workcell.robot.configurations import CONFIGURATIONS, ENVELOP, release_configuration
 
     client = p.connect(p.DIRECT)
     try:
-        hand = Robot(client).hand
+        robot = Robot(client)
+        hand = robot.hand
         for number in CONFIGURATIONS:
             wider = release_configuration(number)
             assert wider != number and CONFIGURATIONS[wider].mode == ENVELOP, (number, wider)
-            proximal = [hand._joints[f][0] for f in (1, 2, 3)]
+            proximal = [robot.joint_index(f"finger_{f}_joint_1") for f in (1, 2, 3)]
             assert all(hand.preshape_q(wider)[j] <= hand.preshape_q(number)[j] for j in proximal), (number, wider)
         assert release_configuration(3) == 4  # the centripetal pinch opens to the centripetal envelop
     finally:

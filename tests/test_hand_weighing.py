@@ -6,9 +6,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from workcell.grasp_lab import GraspRequest, run_grasp
-from workcell.robot import Robot
-from workcell.sim import Simulation
+from workcell.core.sim import Simulation
+from workcell.lab.grasp_lab import GraspRequest, run_grasp
+from workcell.robot.arm import Robot
 
 G_M_S2 = 9.81
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 import pytest
-from perception_scenes import add_fruit
 
 from perception.camera import CameraModel, back_project, invert_pose, look_at, project, transform
 from perception.capture import capture, select_renderer, tiny_renderer
+from perception.errors import PerceptionInputError
 from perception.fit import fit_sphere
-from workcell.errors import InputError
+from workcell.bench.synthetic_scenes import add_fruit
 
 CAMERA = CameraModel(640, 480, 60.0, 0.05, 4.0)
 
@@ -84,7 +84,7 @@ def test_look_at_gives_an_opencv_optical_frame():
 ])
 def test_bad_camera_parameters_are_input_errors(field, kwargs):
     args = dict(width_px=640, height_px=480, fov_deg=60.0, near_m=0.05, far_m=4.0) | kwargs
-    with pytest.raises(InputError) as info:
+    with pytest.raises(PerceptionInputError) as info:
         CameraModel(**args)
     assert info.value.field == field
 
@@ -92,9 +92,8 @@ def test_bad_camera_parameters_are_input_errors(field, kwargs):
 def test_a_frame_tells_whether_a_fruit_is_still_where_it_was_seen():
     """The wrist camera's check before a grasp (perception.pipeline.sees_past): the fruit in view, the
     same place once the fruit has gone, a leaf hiding the place, and a place outside the view."""
-    from perception_scenes import add_leaf
-
     from perception.pipeline import sees_past
+    from workcell.bench.synthetic_scenes import add_leaf
 
     client = p.connect(p.DIRECT)
     try:

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 import pytest
-from perception_scenes import add_branch, add_fruit, add_leaf
 
 from perception.camera import CameraModel, look_at
 from perception.capture import capture, tiny_renderer
@@ -13,6 +12,7 @@ from perception.free_space import FreeSpaceSettings
 from perception.measure import MeasureSettings
 from perception.pipeline import PerceptionSettings, perceive_frame
 from perception.types import SpeciesPrior
+from workcell.bench.synthetic_scenes import add_branch, add_fruit, add_leaf
 
 CAMERA = CameraModel(640, 480, 60.0, 0.05, 4.0)
 APPLE = SpeciesPrior("apple", (0.72, 0.11, 0.10), 840.0, 0.0587, 0.0925, aspect_ratio=0.94)

@@ -8,7 +8,6 @@ from dataclasses import replace
 
 import numpy as np
 import pybullet as p
-from perception_scenes import add_branch, add_fruit, add_leaf
 
 from perception.camera import CameraModel, look_at
 from perception.capture import capture, tiny_renderer
@@ -16,7 +15,8 @@ from perception.free_space import FreeSpaceSettings, approach_directions, block_
 from perception.measure import MeasureSettings
 from perception.pipeline import PerceptionSettings, perceive_frame
 from perception.types import ApproachClearance, SpeciesPrior
-from workcell.commands.perceive import true_free_space
+from workcell.bench.perception import true_free_space
+from workcell.bench.synthetic_scenes import add_branch, add_fruit, add_leaf
 
 CAMERA = CameraModel(640, 480, 60.0, 0.05, 4.0)
 APPLE = SpeciesPrior("apple", (0.72, 0.11, 0.10), 840.0, 0.0587, 0.0925, aspect_ratio=0.94)
@@ -80,9 +80,9 @@ def test_a_neighbour_counts_as_a_solid_ball():
 def test_the_robots_orange_fingers_are_not_citrus(client):
     """The hand's finger links are orange boxes; camera 0 of the citrus platform sees them. Their blobs fit
     an ellipsoid only 2-4x better than a plane (a fruit cap: 9x and more), so they are dropped as flat."""
-    from workcell.perception_setup import perception_settings, platform_camera, platform_poses, species_priors
-    from workcell.robot import Robot
-    from workcell.scenario import load_scenario
+    from workcell.core.scenario import load_scenario
+    from workcell.robot.arm import Robot
+    from workcell.skills.sensing import perception_settings, platform_camera, platform_poses, species_priors
 
     scenario = load_scenario("citrus")
     Robot(client, scenario.platform.position_m, scenario.platform.yaw_rad)
@@ -95,7 +95,7 @@ def test_the_robots_orange_fingers_are_not_citrus(client):
 
 def _capsule(client, start_m, end_m, radius_m):
     """A branch from ``start_m`` to ``end_m`` as a body and as the numbers the analytic truth reads."""
-    from workcell.commands.perceive import WoodCapsules
+    from workcell.bench.perception import WoodCapsules
 
     start, end = np.asarray(start_m, dtype=float), np.asarray(end_m, dtype=float)
     d = (end - start) / np.linalg.norm(end - start)

@@ -14,8 +14,9 @@ import pytest
 
 from perception.capture import capture_with_truth, tiny_renderer
 from perception.pipeline import join_detections, same_fruit
-from workcell.commands.perceive import truth_views
-from workcell.perception_setup import (
+from workcell.bench.perception import truth_views
+from workcell.core.scenario import load_scenario
+from workcell.skills.sensing import (
     merge_views,
     perception_settings,
     platform_camera,
@@ -25,8 +26,7 @@ from workcell.perception_setup import (
     survey_views,
     sweep_poses,
 )
-from workcell.scenario import load_scenario
-from workcell.scene import build
+from workcell.world.scene import build
 
 
 @pytest.fixture(params=["apple", "citrus"])
@@ -41,6 +41,7 @@ def built(request):
         p.disconnect(physicsClientId=client)
 
 
+@pytest.mark.slow
 def test_survey_sees_every_fruit_once_and_sizes_it(built):
     client, scenario, scene, renderer = built
     priors, settings = species_priors(scenario), perception_settings(scenario)
@@ -122,6 +123,7 @@ def test_joined_detection_covers_its_parts(built):
         assert full[rows, cols].all()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["apple", "citrus"])
 def test_perceive_command_writes_estimates_beside_truth(tmp_path, name):
     from workcell.cli import main

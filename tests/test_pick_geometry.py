@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from perception.types import ApproachClearance
-from workcell.grasp_poses import approach_poses
-from workcell.pick import APPROACH_ROLLS_RAD, candidate_approaches
+from workcell.skills.grasp_poses import approach_poses
+from workcell.skills.mover import APPROACH_ROLLS_RAD, candidate_approaches
 
 
 def test_a_roll_turns_the_hand_about_its_approach_axis_only():
@@ -38,7 +38,7 @@ def test_candidates_are_the_free_directions_most_open_first_then_rolled():
 def test_the_detaching_pull_leads_out_of_the_canopy():
     """Straight back first (full, then half length); tilted down and straight down only where they still
     lead back out, never further in."""
-    from workcell.pick import PULL_BACK_M, PULL_MIN_BACKWARD, pull_moves
+    from workcell.skills.mover import PULL_BACK_M, PULL_MIN_BACKWARD, pull_moves
 
     level = pull_moves(np.array([1.0, 0.0, 0.0]))  # a level approach into the canopy
     np.testing.assert_allclose(level[0][0], [-1.0, 0.0, 0.0])

@@ -6,9 +6,9 @@ import time
 
 import numpy as np
 import pytest
-from conftest_planning import arm_behind_pillar, cube_with_slot, wall_with_gap
 
 from planning import PlanFailure, plan, planner_names, recheck_path
+from tests.helpers.planning import arm_behind_pillar, cube_with_slot, wall_with_gap
 
 # Anytime planners are given an iteration budget so they stop (and repeat) independently of load.
 ITERATIONS = {"RRT*": 500, "BIT*": 5000}

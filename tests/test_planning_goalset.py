@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest_planning import Box, PointWorld, wall_with_gap
 
 from planning import PlanFailure, plan, recheck_path
 from planning.goal_set import build_goal_set, lift_offsets_m
+from tests.helpers.planning import Box, PointWorld, wall_with_gap
 
 
 def pocket_world() -> PointWorld:

@@ -7,10 +7,10 @@ import pybullet as p
 import pytest
 
 from planning import CollisionChecker, PlanFailure, plan, recheck_path_tcp, time_parameterize
+from planning.checker_model import TargetAllowance
 from planning.ik import solve_ik
-from planning.pybullet_checker import TargetAllowance
-from workcell.robot import Robot, disabled_collision_pairs
-from workcell.sim import Simulation, connect
+from workcell.core.sim import Simulation, connect
+from workcell.robot.arm import Robot, disabled_collision_pairs
 
 
 def _box(client: int, centre, half) -> int:
@@ -103,7 +103,7 @@ def test_srdf_pairs_ignored_and_self_collision_seen(world):
     folded[3] = 3.1
     assert not checker.is_valid(folded)
     assert any(other not in (ground,) for _, other in checker.contacts(folded))
-    names = {frozenset((checker._link_names[a], checker._link_names[b])) for a, b in map(tuple, checker._ignored_self)}
+    names = {frozenset((checker.link_names[a], checker.link_names[b])) for a, b in map(tuple, checker.ignored_self_pairs)}
     alone = {name for name, carried in checker.merged_links.items() if len(carried) == 1}
     assert {pair for pair in disabled_collision_pairs(robot.spec.srdf_path) if pair <= alone} <= names
     checker.close()
@@ -135,7 +135,7 @@ def test_merged_twin_keeps_the_urdf_collision_rules(world):
 
     client, robot, ground, *_ = world
     checker = _checker(client, robot, [ground])
-    assert len(checker._link_names) == 1 + 18 and sum(map(len, checker.merged_links.values())) == 1 + 29  # base + links
+    assert len(checker.link_names) == 1 + 18 and sum(map(len, checker.merged_links.values())) == 1 + 29  # base + links
     assert checker.merged_links["lift_carriage"] == ("lift_carriage", "bin_1", "bin_2", "bin_3", "bin_4",
                                                      "arm_base_link")
     srdf = robot.spec.srdf_path
@@ -163,15 +163,15 @@ def test_merged_twin_keeps_the_urdf_collision_rules(world):
         return frozenset((a, b)) in disabled or rigid[0] == rigid[1] or parent.get(ia) == ib or parent.get(ib) == ia
 
     lost = kept_never = 0
-    links = list(checker._link_names)
+    links = list(checker.link_names)
     for i, ta in enumerate(links):
         for tb in links[i + 1:]:
-            pairs = [(a, b) for a in checker.merged_links[checker._link_names[ta]]
-                     for b in checker.merged_links[checker._link_names[tb]] if a in geometry and b in geometry]
-            if frozenset((ta, tb)) in checker._ignored_self:
+            pairs = [(a, b) for a in checker.merged_links[checker.link_names[ta]]
+                     for b in checker.merged_links[checker.link_names[tb]] if a in geometry and b in geometry]
+            if frozenset((ta, tb)) in checker.ignored_self_pairs:
                 checked = [pr for pr in pairs if not ignored_in_urdf(*pr)]
                 if checked:
-                    assert checker._parents.get(ta) == tb or checker._parents.get(tb) == ta, (ta, tb)
+                    assert checker.twin_tree.parents.get(ta) == tb or checker.twin_tree.parents.get(tb) == ta, (ta, tb)
                 for a, b in checked:
                     joints = joints_between(a, b)
                     assert len(joints) == 1, (a, b)
@@ -217,7 +217,7 @@ def test_target_allowance_and_attached_sphere(world):
 def test_sync_hand_copies_the_hand_shape(world):
     client, robot, ground, *_ = world
     checker = _checker(client, robot, [ground])
-    joint, twin_joint = checker._robot_hand_joints[0], checker._hand_joints[0]
+    joint, twin_joint = checker.hand_joint_pairs[0]
     assert p.getJointInfo(robot.body_id, joint, physicsClientId=client)[1] == \
         p.getJointInfo(checker.twin_id, twin_joint, physicsClientId=client)[1]  # the same joint, by name
     lo, hi = p.getJointInfo(robot.body_id, joint, physicsClientId=client)[8:10]
@@ -268,7 +268,7 @@ def test_pybullet_plans_typed_failures_and_a_known_solution(world):
 
 
 def test_executed_tcp_tracks_the_planned_path_within_1_cm(world):
-    from workcell.motion import follow
+    from workcell.skills.motion import follow
 
     client, robot, ground, wall, ready, tcp, quat = world
     sim = Simulation(client, 1.0 / 240.0)

@@ -13,12 +13,12 @@ import pybullet as p
 import pytest
 
 from planning import CollisionChecker, plan
-from planning.pybullet_checker import MAX_MOTION_STEP_M, TargetAllowance
-from workcell.planning_world import PARKED_FRUIT_M, PlanningWorld
-from workcell.robot import disabled_collision_pairs
-from workcell.scenario import load_scenario
-from workcell.scene import build
-from workcell.sim import connect
+from planning.checker_model import MAX_MOTION_STEP_M, TargetAllowance
+from workcell.core.scenario import load_scenario
+from workcell.core.sim import connect
+from workcell.robot.arm import disabled_collision_pairs
+from workcell.skills.planning_world import PARKED_FRUIT_M, PlanningWorld
+from workcell.world.scene import build
 
 
 @pytest.fixture(scope="module")
@@ -99,7 +99,7 @@ def test_at_least_as_strict_as_the_simulated_world(apple):
 def test_the_cheap_contact_range_gives_the_same_verdicts(apple):
     """Checks run at Bullet's own contact range (cheap); a wide range (0.1 m, twice the cost) judges the
     same states the same way, since only penetrations count."""
-    from workcell.planning_world import BULLET_CONTACT_BREAKING_THRESHOLD_M, DEFAULT_DISTANCE_RANGE_M
+    from workcell.skills.planning_world import BULLET_CONTACT_BREAKING_THRESHOLD_M, DEFAULT_DISTANCE_RANGE_M
 
     assert DEFAULT_DISTANCE_RANGE_M == BULLET_CONTACT_BREAKING_THRESHOLD_M
     client, scene, pairs, obstacles = apple
@@ -124,7 +124,7 @@ def test_the_merged_twin_judges_like_the_urdfs_links(apple):
     with PlanningWorld.from_scene(scene) as merged, PlanningWorld.from_scene(scene, merge_fixed_links=False) as plain:
         fast = CollisionChecker(client, scene.robot, obstacles, pairs, world=merged)
         slow = CollisionChecker(client, scene.robot, obstacles, pairs, world=plain)
-        assert len(fast._link_names) < len(slow._link_names)
+        assert len(fast.link_names) < len(slow.link_names)
         ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
         states = np.vstack([np.clip(ready + rng.normal(0.0, spread, size=(1000, 7)), fast.lower, fast.upper)
                             for spread in (0.3, 0.8, 2.0)])
@@ -147,7 +147,7 @@ def test_valid_states_keep_the_clearance(apple):
     with PlanningWorld.from_scene(scene, clearance) as inflated, PlanningWorld.from_scene(scene, 0.0) as exact:
         checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated)
         probe = CollisionChecker(client, scene.robot, obstacles, pairs, world=exact)
-        fixed = {link for link in probe._link_names if probe._rigid_root(link) == -1}
+        fixed = {link for link in probe.link_names if probe.rigid_root(link) == -1}
         tested = 0
         for q in _near_ready(scene, checker, rng, 200):
             if not checker.is_valid(q):
@@ -173,7 +173,7 @@ def test_obstacle_slack_keeps_the_rest_of_the_clearance(apple):
         strict = CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated)
         slack = CollisionChecker(client, scene.robot, obstacles, pairs, world=inflated, obstacle_slack_m=0.015)
         probe = CollisionChecker(client, scene.robot, obstacles, pairs, world=exact)
-        fixed = {link for link in probe._link_names if probe._rigid_root(link) == -1}
+        fixed = {link for link in probe.link_names if probe.rigid_root(link) == -1}
         only_slack = 0
         for q in _near_ready(scene, strict, rng, 300):
             ok_strict, ok_slack = strict.is_valid(q), slack.is_valid(q)
@@ -253,7 +253,7 @@ def test_a_picked_fruit_leaves_the_planning_world(apple):
 
 def test_reach_plan_in_the_planning_world_is_valid_and_repeats(apple):
     """A real reach query: solved, every 5 mm TCP step valid, the same path bit for bit when asked again."""
-    from workcell.commands.plan_bench import generate_queries
+    from workcell.bench.reach import generate_queries
 
     client, scene, pairs, obstacles = apple
     with PlanningWorld.from_scene(scene, 0.01) as world:
@@ -275,7 +275,7 @@ def test_goal_set_of_a_reach_pose_plans_and_repeats(apple):
     """A real reach pose's goal set: every goal on the pose (FK), valid, at its own lift; the plan ends
     bit-exact on one of them, passes the 5 mm re-check and repeats bit for bit."""
     from planning import recheck_path_tcp
-    from workcell.commands.plan_bench import ClosedFormIK, generate_queries, query_goal_set
+    from workcell.bench.reach import ClosedFormIK, generate_queries, query_goal_set
 
     client, scene, pairs, obstacles = apple
     ready = np.asarray(scene.robot.spec.keyframes["ready"], dtype=float)
@@ -305,7 +305,7 @@ def _reach_digest() -> str:
     """Build the apple scene and its planning world afresh, plan one reach query: the path's digest."""
     import hashlib
 
-    from workcell.commands.plan_bench import generate_queries
+    from workcell.bench.reach import generate_queries
 
     client = connect()
     try:
@@ -337,15 +337,15 @@ def test_reach_plan_repeats_in_another_process():
 
 def test_state_lever_arms_bound_the_real_travel(apple):
     """The state-dependent travel bound of a motion is never less than how far a robot point really moves."""
-    from planning.ompl_planner import _TravelBound
+    from planning.ompl_problem import TravelBound
 
     client, scene, pairs, obstacles = apple
     rng = np.random.default_rng(13)
     with PlanningWorld.from_scene(scene, 0.0) as world:
         checker = CollisionChecker(client, scene.robot, obstacles, pairs, world=world)
         arms_max = checker.lever_arms_m()
-        bound = _TravelBound(arms_max, checker.lever_arms_at, step=1e-9)
-        links = list(checker._link_spheres()[0])
+        bound = TravelBound(arms_max, checker.lever_arms_at, step=1e-9)
+        links = list(checker.link_spheres()[0])
         tight = 0
         for a in _near_ready(scene, checker, rng, 20):
             b = np.clip(a + rng.normal(0.0, 0.15, size=a.shape), checker.lower, checker.upper)
@@ -395,11 +395,11 @@ def test_a_planning_world_leaves_the_simulations_contacts_alone():
     import numpy as np
     import pybullet as p
 
-    from workcell.grasp_lab import GraspRequest, grasp_trial
-    from workcell.planning_world import PlanningWorld
-    from workcell.scenario import load_scenario
-    from workcell.scene import build
-    from workcell.sim import connect
+    from workcell.core.scenario import load_scenario
+    from workcell.core.sim import connect
+    from workcell.lab.grasp_lab import GraspRequest, grasp_trial
+    from workcell.skills.planning_world import PlanningWorld
+    from workcell.world.scene import build
 
     request = GraspRequest(4, "sphere", (0.075,), mass_kg=0.2, pull_n=0.0)
     before = grasp_trial(request)

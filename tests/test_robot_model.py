@@ -8,7 +8,7 @@ import pytest
 
 import urdf
 from urdf import generate
-from workcell.robot import ARM_JOINT_NAMES, Robot, RobotSpec, disabled_collision_pairs
+from workcell.robot.arm import ARM_JOINT_NAMES, Robot, RobotSpec, disabled_collision_pairs
 
 
 @pytest.fixture()
@@ -70,7 +70,8 @@ def test_base_pose_is_applied():
 
 def test_keyframes_are_collision_free(robot):
     disabled = disabled_collision_pairs(robot.spec.srdf_path)
-    names = {index: name for name, index in robot._link_index.items()}
+    names = {info.jointIndex: info.linkName.decode() for info in robot.joint_infos}
+    names[-1] = p.getBodyInfo(robot.body_id, physicsClientId=robot.client)[0].decode()
     for name, q in robot.spec.keyframes.items():
         robot.set_arm_q(q)
         p.performCollisionDetection(physicsClientId=robot.client)
@@ -88,7 +89,7 @@ def test_bad_arm_q_is_rejected(robot):
 
 
 def test_arm_holds_rest_pose_under_gravity(robot):
-    from workcell.sim import Simulation
+    from workcell.core.sim import Simulation
 
     sim = Simulation(robot.client)
     rest = np.array(robot.spec.keyframes["rest"])

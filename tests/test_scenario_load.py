@@ -9,8 +9,8 @@ import pytest
 
 from scenarios import shipped_names, shipped_path
 from workcell.cli import main
-from workcell.errors import InputError
-from workcell.scenario import Scenario, load_scenario
+from workcell.core.errors import InputError
+from workcell.core.scenario import Scenario, load_scenario
 
 BAD = Path(__file__).parent / "scenarios_bad"
 
@@ -123,7 +123,7 @@ def test_strict_loader_types(tmp_path):
     """Booleans are not numbers, integers are not floats' only form, lists are checked item by item."""
     import tomllib
 
-    from workcell.scenario import scenario_from_dict
+    from workcell.core.scenario import scenario_from_dict
 
     base = tomllib.loads(shipped_path("apple").read_text())
 

@@ -8,10 +8,10 @@ import pybullet as p
 import pytest
 
 from scenarios import shipped_names
-from workcell.output import dumps
-from workcell.scenario import load_scenario
-from workcell.scene import build
-from workcell.sim import connect
+from workcell.core.output import dumps
+from workcell.core.scenario import load_scenario
+from workcell.core.sim import connect
+from workcell.world.scene import build
 
 SEEDS = range(50)
 
@@ -64,6 +64,7 @@ def _penetrations(client, body, others):
     return hits
 
 
+@pytest.mark.slow
 def test_fifty_seeds_build_clear_and_hang_still(scenario):
     """No fruit touches wood, a leaf that collides, a bin or another fruit; after 2 s every fruit hangs
     within 2 mm of where it was built and none fell."""

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pybullet as p
 
-from workcell.orchard import (
-    rotation_matrices,
+from workcell.core.rotations import matrix_from_quaternion as rotation_matrices
+from workcell.world.orchard import (
     segment_point_distance,
     segments_cross_ellipsoids,
 )

@@ -18,8 +18,8 @@ import pytest
 from scipy import stats
 
 from scenarios import shipped_names
-from workcell.fruit import draw_traits
-from workcell.scenario import Distribution, load_scenario
+from workcell.core.scenario import Distribution, load_scenario
+from workcell.world.fruit import draw_traits
 
 N = 1000
 KS_CRITICAL = 1.949 / math.sqrt(N)

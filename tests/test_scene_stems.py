@@ -11,9 +11,9 @@ import numpy as np
 import pybullet as p
 import pytest
 
-from workcell.fruit import KNUCKLE_MASS_KG
-from workcell.scenario import load_scenario
-from workcell.scene import build
+from workcell.core.scenario import load_scenario
+from workcell.world.fruit import KNUCKLE_MASS_KG
+from workcell.world.scene import build
 
 G = 9.81
 

@@ -54,7 +54,7 @@ def test_newrb_stops_at_the_goal_and_interpolates_with_goal_zero():
 def test_newrb_growth_mse_is_the_least_squares_fit_of_each_step():
     for spread in (0.25, 1.0, 4.0):  # 4.0: nearly collinear units, the basis must not break
         for s in rbf.grow(X, Y, spread):
-            hidden = rbf._design(X, X[list(s.used)], spread)
+            hidden = rbf.design_matrix(X, X[list(s.used)], spread)
             weights, bias = rbf.output_layer(X, Y, s.used, spread)
             assert s.mse == pytest.approx(np.mean((Y - hidden @ weights - bias) ** 2), abs=1e-9)
 
@@ -103,7 +103,7 @@ def test_bp_gradient_matches_finite_differences():
     xs = rng.uniform(-1, 1, (10, 4))
     t = rng.uniform(-1, 1, 10)
     theta = rng.normal(size=(1, bp.n_parameters(4)))
-    lg = bp._loss_grad(xs, t, np.ones((1, 10)))
+    lg = bp.loss_and_gradient(xs, t, np.ones((1, 10)))
     rows = np.arange(1)
     _, g = lg(theta, rows)
     eps = 1e-6

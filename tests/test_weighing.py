@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 from perception.types import SpeciesPrior
-from workcell.perception_setup import species_priors
-from workcell.scenario import load_scenario
-from workcell.weighing import GRAVITY_M_S2, fused_diameter_m, is_free_load, weighed_kg
+from workcell.core.scenario import load_scenario
+from workcell.skills.sensing import species_priors
+from workcell.skills.weighing import GRAVITY_M_S2, fused_diameter_m, is_free_load, weighed_kg
 
 APPLE = SpeciesPrior("apple", (0.8, 0.1, 0.1), 850.0, 0.05, 0.10, density_relative_std=0.03, shape_relative_std=0.03)
 LEMON = SpeciesPrior("lemon", (0.9, 0.8, 0.1), 980.0, 0.05, 0.09, aspect_ratio=1.3, equatorial_ratio=0.975,

@@ -8,7 +8,6 @@ when it is used, so ``workcell strategy ...`` never loads pybullet. Exit codes: 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import logging
 import math
@@ -16,7 +15,9 @@ import os
 import sys
 from collections.abc import Sequence
 
-from workcell.errors import InputError
+from perception.errors import PerceptionInputError
+from workcell.core.errors import InputError
+from workcell.core.native import native_stderr_discarded, native_stdout_discarded_python_stdout_kept
 
 log = logging.getLogger("workcell")
 
@@ -146,43 +147,53 @@ def build_parser() -> argparse.ArgumentParser:
     def json_opt(p: argparse.ArgumentParser) -> None:
         p.add_argument("--json", type=output_json, metavar="PATH", help="write one JSON document here ('-' for stdout)")
 
+    def scenario_opt(p: argparse.ArgumentParser) -> None:
+        p.add_argument("scenario", metavar="SCENARIO", help="'apple', 'citrus' or a scenario TOML file")
+
+    def seed_opt(p: argparse.ArgumentParser, text: str = "seeds the scene and every random choice (default 0)") -> None:
+        p.add_argument("--seed", type=seed_int, default=0, help=text)
+
     p = sub.add_parser("run", help="run pick-and-place episodes on a scenario")
-    p.add_argument("scenario", metavar="SCENARIO", help="'apple', 'citrus' or a scenario TOML file")
-    p.add_argument("--episodes", type=positive_int, default=1)
-    p.add_argument("--seed", type=seed_int, default=0)
+    scenario_opt(p)
+    p.add_argument("--episodes", type=positive_int, default=1, help="how many episodes, one seed each (default 1)")
+    seed_opt(p, "first seed; episode k uses seed + k (default 0)")
     json_opt(p)
     p.add_argument("--video", type=output_file, metavar="PATH", help="write an MP4 of the arm at work")
     p.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
 
     p = sub.add_parser("bench", help="throughput benchmark over many seeded episodes")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--episodes", type=positive_int, default=4)
-    p.add_argument("--seed", type=seed_int, default=0, help="first seed; episodes use seed, seed+1, ...")
-    p.add_argument("--workers", type=positive_int, default=1)
-    p.add_argument("--backend", choices=("process", "dask"), default="process")
+    scenario_opt(p)
+    p.add_argument("--episodes", type=positive_int, default=4, help="how many episodes, one seed each (default 4)")
+    seed_opt(p, "first seed; episodes use seed, seed+1, ... (default 0)")
+    p.add_argument("--workers", type=positive_int, default=1,
+                   help="episodes run at once, one process (or Dask worker) each (default 1)")
+    p.add_argument("--backend", choices=("process", "dask"), default="process",
+                   help="a local process pool (default) or a Dask cluster")
     p.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler address (default: a LocalCluster)")
     p.add_argument("--db", type=output_file, metavar="PATH", help="SQLite results database (resumable)")
     p.add_argument("--report", type=output_dir, metavar="DIR", help="write a Markdown report with plots here")
     json_opt(p)
 
     p = sub.add_parser("scene", help="build a scenario's scene and report its ground truth")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--seed", type=seed_int, default=0)
+    scenario_opt(p)
+    seed_opt(p)
     json_opt(p)
     p.add_argument("--image", type=output_file, metavar="PATH", help="write an overview picture (PNG)")
 
     p = sub.add_parser("perceive", help="detect and measure fruit from the platform camera")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--seed", type=seed_int, default=0)
+    scenario_opt(p)
+    seed_opt(p)
     json_opt(p)
     p.add_argument("--image", type=output_file, metavar="PATH", help="write the annotated camera picture (PNG)")
 
     p = sub.add_parser("grasp", help="the grasp lab: one configuration on one object")
-    p.add_argument("--configuration", type=configuration, required=True, metavar="1-6")
-    p.add_argument("--object", choices=("sphere", "ellipsoid", "cylinder", "box"), required=True)
+    p.add_argument("--configuration", type=configuration, required=True, metavar="1-6",
+                   help="the grasp configuration (docs/robot.md: 1 parallel pinch ... 6 parallel pull)")
+    p.add_argument("--object", choices=("sphere", "ellipsoid", "cylinder", "box"), required=True,
+                   help="the object's shape")
     p.add_argument("--size", type=sizes_m, required=True, metavar="M[,M,M]",
                    help="sphere: diameter; ellipsoid/box: three extents; cylinder: diameter,length")
-    p.add_argument("--mass", type=positive_float, default=0.2, metavar="KG")
+    p.add_argument("--mass", type=positive_float, default=0.2, metavar="KG", help="the object's mass (default 0.2)")
     p.add_argument("--pull", type=nonnegative_float, default=0.0, metavar="N",
                    help="pull along the approach axis for 1 s after gravity")
     p.add_argument("--force", type=positive_float, default=None, metavar="N",
@@ -191,23 +202,25 @@ def build_parser() -> argparse.ArgumentParser:
     json_opt(p)
 
     p = sub.add_parser("grasp-table", help="try all six configurations on every species and grade")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--seed", type=seed_int, default=0)
+    scenario_opt(p)
+    seed_opt(p)
     json_opt(p)
 
     p = sub.add_parser("plan-bench", help="benchmark OMPL planners on reach queries to fruit")
-    p.add_argument("scenario", metavar="SCENARIO")
-    p.add_argument("--queries", type=positive_int, default=20)
-    p.add_argument("--planners", type=_planner_list, default=["RRTConnect"], metavar="NAME,...")
-    p.add_argument("--time-limit", type=positive_float, default=1.0, metavar="S")
-    p.add_argument("--seed", type=seed_int, default=0)
+    scenario_opt(p)
+    p.add_argument("--queries", type=positive_int, default=20, help="reach queries per planner (default 20)")
+    p.add_argument("--planners", type=_planner_list, default=["RRTConnect"], metavar="NAME,...",
+                   help="OMPL planners to compare (default RRTConnect)")
+    p.add_argument("--time-limit", type=positive_float, default=1.0, metavar="S",
+                   help="planning time per query (default 1 s)")
+    seed_opt(p)
     p.add_argument("--log", type=output_file, metavar="PATH", help="write OMPL's benchmark log format")
     json_opt(p)
 
     p = sub.add_parser("strategy", help="the grasp-strategy model (rough sets and neural networks)")
     ssub = p.add_subparsers(dest="strategy_command", required=True, parser_class=_OneLineParser)
     q = ssub.add_parser("reduct", help="rough-set reducts, core and minimal rules of a decision table")
-    q.add_argument("--table", required=True, metavar="CSV")
+    q.add_argument("--table", required=True, metavar="CSV", help="the decision table (the paper's columns)")
     json_opt(q)
     q = ssub.add_parser("train", help="train BP, RBF and PNN on a decision table")
     q.add_argument("--table", metavar="CSV", help="default: the paper's Table 1")
@@ -216,9 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     q.add_argument("--a1-order", choices=("table", "paper-text"), default="table",  # strategy.a1_order.A1_ORDERS
                    help="a1 numbering: table = 0 compact/1 flat/2 slender (default), paper-text = 0 slender/1 medium/2 flat")
     q = ssub.add_parser("evaluate", help="score the networks on an examination table")
-    q.add_argument("--table", required=True, metavar="CSV")
-    q.add_argument("--model", metavar="PATH")
-    q.add_argument("--plot", type=output_file, metavar="PNG")
+    q.add_argument("--table", required=True, metavar="CSV", help="the examination table to score on")
+    q.add_argument("--model", metavar="PATH", help="a trained model (default: the shipped model)")
+    q.add_argument("--plot", type=output_file, metavar="PNG", help="write a picture of the predictions")
     json_opt(q)
 
     p = sub.add_parser("urdf", help="the robot description")
@@ -249,71 +262,19 @@ def main(argv: Sequence[str] | None = None) -> int:
         level=logging.DEBUG if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",
     )
-    with _c_stdout_to_stderr():
-        if args.command != "strategy":
-            _quiet_import("pybullet")
+    with native_stdout_discarded_python_stdout_kept():
+        if args.command != "strategy" and "pybullet" not in sys.modules:
+            with native_stderr_discarded():  # pybullet's build-time banner: bad input stays one line
+                importlib.import_module("pybullet")
         try:
             module = importlib.import_module(f"workcell.commands.{_MODULES[args.command]}")
             return int(module.run(args) or 0)
-        except InputError as exc:
+        except (InputError, PerceptionInputError) as exc:  # perception's own: it may not import workcell
             sys.stderr.write(f"workcell {args.command}: {exc}\n")
             return 2
         except KeyboardInterrupt:
             sys.stderr.write("interrupted\n")
             return 130
-
-
-@contextlib.contextmanager
-def _c_stdout_to_stderr():
-    """Native libraries print banners on the C-level stdout (pybullet's build time, the EGL renderer
-    plugin's GL strings). Standard output belongs to ``--json -`` and standard error to one-line
-    messages: point file descriptor 1 at /dev/null and give Python's ``sys.stdout`` a private
-    duplicate of the real standard output for the command's lifetime."""
-    sys.stdout.flush()
-    saved_fd = os.dup(1)
-    saved_stdout = sys.stdout
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 1)
-        os.close(devnull)
-        sys.stdout = os.fdopen(os.dup(saved_fd), "w", closefd=True)
-        yield
-    finally:
-        try:
-            sys.stdout.flush()
-            sys.stdout.close()
-            _flush_c_stdio()  # banners still in C's stdout buffer go to /dev/null, not out at exit
-        finally:
-            sys.stdout = saved_stdout
-            os.dup2(saved_fd, 1)
-            os.close(saved_fd)
-
-
-def _quiet_import(name: str) -> None:
-    """Import a module whose native code prints a banner on stderr at load (pybullet: its build time),
-    so that a bad-input error stays the one line on standard error."""
-    if name in sys.modules:
-        return
-    sys.stderr.flush()
-    saved_fd = os.dup(2)
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    try:
-        os.dup2(devnull, 2)
-        importlib.import_module(name)
-    finally:
-        _flush_c_stdio()
-        os.dup2(saved_fd, 2)
-        os.close(saved_fd)
-        os.close(devnull)
-
-
-def _flush_c_stdio() -> None:
-    import ctypes
-
-    try:
-        ctypes.CDLL(None).fflush(None)
-    except (OSError, AttributeError):
-        pass
 
 
 if __name__ == "__main__":

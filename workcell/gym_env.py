@@ -7,7 +7,7 @@ current target fruit:
 - observation: ``{"image": wrist-camera RGB (uint8, resized to ``image_size_px``), "attributes":
   the measured attributes as float32}`` (see :data:`ATTRIBUTE_NAMES`); measured by perception from
   rendered images, never the simulator's truth;
-- action: ``Discrete(6)``, action ``a`` is hand configuration ``a + 1`` (DESIGN.md's table);
+- action: ``Discrete(6)``, action ``a`` is hand configuration ``a + 1`` (the paper's table, docs/robot.md);
 - reward: from the attempt's outcome (:data:`REWARD`). One attempt per fruit: the next step is the
   next fruit, so every reward belongs to one choice on one observation (``workcell run`` keeps the
   paper's retry loop with the chooser's ranking). Fruit the arm cannot reach are recorded by the
@@ -24,6 +24,8 @@ import logging
 from typing import Any
 
 import numpy as np
+
+from workcell.core.outcomes import Outcome
 
 try:
     import gymnasium as gym
@@ -52,12 +54,12 @@ ATTRIBUTE_NAMES = (
 _ATTRIBUTE_HIGH = np.array([0.3, 0.3, 0.3, 2.0, 0.01, 1.0, 1.0, 1.0, 1.0], dtype=np.float32)
 
 REWARD = {
-    "picked": 1.0,          # in the hand, detached, and placed
-    "missed": -0.2,         # the grasp did not hold; the fruit is still on the tree
-    "dropped": -0.5,        # lost on the way to the bin
-    "damaged": -1.0,        # bruised: worse than leaving it
-    "unreachable": 0.0,     # not the grasp's fault
-    "not_detected": 0.0,
+    Outcome.PICKED: 1.0,          # in the hand, detached, and placed
+    Outcome.MISSED: -0.2,         # the grasp did not hold; the fruit is still on the tree
+    Outcome.DROPPED: -0.5,        # lost on the way to the bin
+    Outcome.DAMAGED: -1.0,        # bruised: worse than leaving it
+    Outcome.UNREACHABLE: 0.0,     # not the grasp's fault
+    Outcome.NOT_DETECTED: 0.0,
 }
 
 
@@ -90,7 +92,7 @@ class FruitPickEnv(_EnvBase):
             raise ValueError(f"image_size_px {image_size_px!r} must be at least 8 x 8")
         if int(max_steps) < 1:
             raise ValueError(f"max_steps {max_steps!r} must be >= 1")
-        from workcell.scenario import load_scenario
+        from workcell.core.scenario import load_scenario
 
         self.scenario = load_scenario(scenario)  # bad names and files fail here, not at reset
         self.render_mode = render_mode

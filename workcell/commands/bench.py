@@ -17,12 +17,12 @@ from pathlib import Path
 from typing import Any
 
 from workcell import __version__
-from workcell.bench_runner import RunnerConfig, run_seeds, scenario_episode, seed_schedule
-from workcell.errors import InputError
-from workcell.metrics import summarize
-from workcell.output import write_json
-from workcell.progress import progress_enabled
-from workcell.results_db import DbIdentity, ResultsDb, RunStats, open_results_db
+from workcell.bench.results_db import DbIdentity, ResultsDb, RunStats, open_results_db
+from workcell.bench.runner import RunnerConfig, run_seeds, scenario_episode, seed_schedule
+from workcell.core.errors import InputError
+from workcell.core.output import write_json
+from workcell.core.progress import progress_enabled
+from workcell.referee.metrics import summarize
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +45,7 @@ def scenario_identity(scenario: str) -> DbIdentity:
 
 def _validate_scenario(scenario: str) -> None:
     """Load the scenario once in the parent, so a bad file is an exit-2 error before any worker starts."""
-    from workcell.scenario import load_scenario
+    from workcell.core.scenario import load_scenario
 
     load_scenario(scenario)
 
@@ -156,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
         document = bench(args.scenario, seeds, config, db, show_progress=progress_enabled())
     write_json(args.json, document)
     if args.report:
-        from workcell.report import write_report
+        from workcell.bench.report import write_report
 
         path = write_report(args.report, document)
         sys.stderr.write(f"report: {path}\n")

@@ -1,14 +1,14 @@
-"""``workcell grasp``: the grasp lab on the command line (JSON contract in DESIGN.md)."""
+"""``workcell grasp``: the grasp lab on the command line (JSON contract in docs/architecture.md)."""
 
 from __future__ import annotations
 
 import logging
 import sys
 
-from workcell.errors import InputError
-from workcell.grasp_lab import GraspRequest, grasp_trial
-from workcell.hand import DEFAULT_GRIP_FORCE_N
-from workcell.output import write_json
+from workcell.core.errors import InputError
+from workcell.core.output import write_json
+from workcell.lab.grasp_lab import GraspRequest, grasp_trial
+from workcell.robot.hand import DEFAULT_GRIP_FORCE_N
 
 log = logging.getLogger(__name__)
 

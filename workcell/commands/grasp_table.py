@@ -4,17 +4,17 @@ from __future__ import annotations
 
 import sys
 
-from workcell.grasp_table import check_grasp_table, nominal_fruit, table_text
-from workcell.output import write_json
-from workcell.progress import progress_enabled
-from workcell.scenario import load_scenario
+from workcell.core.output import write_json
+from workcell.core.progress import progress_enabled
+from workcell.core.scenario import load_scenario
+from workcell.lab.grasp_table import check_grasp_table, nominal_fruit, table_text
 
 
 def run(args) -> int:
     from strategy.chooser import GraspChooser
 
     scenario = load_scenario(args.scenario)
-    chooser = GraspChooser.load(scenario.strategy.model)
+    chooser = GraspChooser.load(scenario.strategy_model_path())
     bar = None
     if progress_enabled():
         from tqdm import tqdm

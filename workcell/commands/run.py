@@ -6,11 +6,11 @@ import logging
 import os
 import sys
 
+from workcell.core.output import write_json
+from workcell.core.progress import progress_enabled
+from workcell.core.scenario import load_scenario
 from workcell.episode import run_episode
-from workcell.metrics import OUTCOMES, summarize
-from workcell.output import write_json
-from workcell.progress import progress_enabled
-from workcell.scenario import load_scenario
+from workcell.referee.metrics import OUTCOMES, summarize
 
 log = logging.getLogger(__name__)
 
@@ -27,7 +27,7 @@ def run(args) -> int:
         gui = False
     from strategy.chooser import GraspChooser
 
-    chooser = GraspChooser.load(scenario.strategy.model)
+    chooser = GraspChooser.load(scenario.strategy_model_path())
     episodes = []
     for k in range(args.episodes):
         seed = args.seed + k

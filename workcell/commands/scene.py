@@ -1,23 +1,21 @@
 """``workcell scene SCENARIO --seed S --json PATH --image PATH``: the scene's ground truth and a picture.
 
-The JSON follows DESIGN.md's ``scene`` contract (fruits, trees, bins, seed) with the extra truth users
+The JSON follows the ``scene`` contract of docs/architecture.md (fruits, trees, bins, seed) with the extra truth users
 need (dimensions, densities, stem thresholds, grades). The overview picture is rendered with pybullet's
 ``getCameraImage``: the EGL plugin where it loads, TinyRenderer otherwise (named on stderr).
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
-import os
 import sys
 
 import numpy as np
 
-from workcell.output import write_image, write_json
-from workcell.scenario import load_scenario
-from workcell.scene import build
-from workcell.sim import connect
+from workcell.core.output import write_image, write_json
+from workcell.core.scenario import load_scenario
+from workcell.core.sim import close_client, connect, open_renderer
+from workcell.world.scene import build
 
 log = logging.getLogger(__name__)
 
@@ -47,24 +45,9 @@ def render_overview(client: int, scenario, renderer) -> np.ndarray:
     return capture(client, camera, look_at(eye, target, np.array([0.0, 0.0, 1.0])), renderer).rgb
 
 
-@contextlib.contextmanager
-def _c_stdout_to_stderr():
-    """The EGL plugin prints banners on the C-level stdout; keep stdout for the JSON (``--json -``)."""
-    sys.stdout.flush()
-    saved = os.dup(1)
-    try:
-        os.dup2(2, 1)
-        yield
-    finally:
-        sys.stdout.flush()
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def run(args) -> int:
     scenario = load_scenario(args.scenario)
-    with _c_stdout_to_stderr():
-        doc, rgb, renderer_name = _build_and_render(scenario, args.seed, bool(args.image))
+    doc, rgb, renderer_name = _build_and_render(scenario, args.seed, bool(args.image))
     write_json(args.json, doc)
     if rgb is not None:
         write_image(args.image, rgb)
@@ -74,19 +57,15 @@ def run(args) -> int:
 
 
 def _build_and_render(scenario, seed: int, image: bool):
-    import pybullet as p
 
     client = connect()
     try:
         renderer = None
         if image:
-            from perception.capture import select_renderer
-
-            renderer = select_renderer(client)  # before any body: the EGL plugin draws only later ones
+            renderer = open_renderer(client)  # before any body: the EGL plugin draws only later ones
         scene = build(client, scenario, np.random.default_rng(seed), seed=seed)
         doc = scene.to_json()
         rgb = render_overview(client, scenario, renderer) if renderer is not None else None
         return doc, rgb, None if renderer is None else renderer.name
     finally:
-        if p.isConnected(physicsClientId=client):
-            p.disconnect(physicsClientId=client)
+        close_client(client)

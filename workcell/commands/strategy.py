@@ -16,8 +16,8 @@ from pathlib import Path
 import numpy as np
 
 from strategy.errors import StrategyError
-from workcell.errors import InputError
-from workcell.output import atomic_write_bytes, write_json
+from workcell.core.errors import InputError
+from workcell.core.output import atomic_write_bytes, write_json
 
 log = logging.getLogger(__name__)
 

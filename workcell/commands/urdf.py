@@ -14,7 +14,7 @@ def run(args) -> int:
         for path in build():
             sys.stderr.write(f"wrote {path}\n")
         return 0
-    from workcell.urdf_check import check
+    from workcell.lab.urdf_check import check
 
     report = check(urdf.urdf_path(), urdf.srdf_path())
     for line in report.lines():

@@ -1,0 +1,1 @@
+"""Labs: the grasp lab, the grasp table and the URDF check."""

@@ -1,0 +1,60 @@
+"""What the robot's skills act with: its arm and hand, the planner/executor, the clocks, the bins' layout
+and the labelled truth reads (:mod:`workcell.skills.privileged`); never the scene itself."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from perception.types import SpeciesPrior
+from workcell.core.scenario import Scenario
+from workcell.core.sim import Simulation
+from workcell.robot.arm import Robot
+from workcell.skills.mover import Mover, StageClock
+from workcell.skills.privileged import PrivilegedAccess
+
+TOUCH_N = 0.2
+"""A tactile reading above this normal force is a touch."""
+
+
+@dataclass
+class SkillContext:
+    """The robot side of one episode, as the skills (:mod:`~workcell.skills.reach`, :mod:`~workcell.skills.grasp`)
+    see it."""
+
+    robot: Robot
+    sim: Simulation
+    mover: Mover
+    clock: StageClock
+    scenario: Scenario
+    """The configuration the robot is given (species priors, grading rule, grip force), not the scene."""
+    priors: tuple[SpeciesPrior, ...]
+    """What the robot knows of each species before it looks (:func:`workcell.skills.sensing.species_priors`)."""
+    privileged: PrivilegedAccess
+    bin_for_grade: Callable[[str], Any]
+    """The bin of a grade: the workcell's layout (the rack rides on the robot), known to it by design."""
+    bin_q: dict[str, np.ndarray] = field(default_factory=dict)
+    """Arm joints (without the lift) found over each bin, reused while they are clear."""
+
+    @property
+    def hand(self):
+        return self.robot.hand
+
+    def settle(self, duration_s: float) -> None:
+        """Hold the arm still (its servos on the current posture) for ``duration_s`` of simulated time."""
+        from workcell.skills.motion import hold
+
+        with self.clock.timed("execution"):
+            hold(self.robot, self.sim, duration_s)
+
+    def fingers_touching(self) -> int:
+        """Tactile: how many fingers feel a contact with anything outside the robot."""
+        contacts = self.hand.contacts_any()
+        return sum(1 for forces in contacts.values() if sum(forces.values()) > TOUCH_N)
+
+    def ik_seeds(self) -> list[np.ndarray]:
+        """The keyframes, as seeds for numerical IK after the closed-form solutions."""
+        return [np.asarray(q, dtype=float) for q in self.robot.spec.keyframes.values()]
