@@ -118,10 +118,33 @@ def test_bad_attributes_are_refused(kwargs):
         ObjectAttributes(**(base | kwargs))
 
 
+def _leaves(tree, path=""):
+    """Every leaf of a JSON tree with its path, so two trees compare leaf by leaf."""
+    if isinstance(tree, dict):
+        return [leaf for key in sorted(tree) for leaf in _leaves(tree[key], f"{path}/{key}")]
+    if isinstance(tree, list):
+        return [leaf for i, item in enumerate(tree) for leaf in _leaves(item, f"{path}[{i}]")]
+    return [(path, tree)]
+
+
 def test_training_is_deterministic_and_reproduces_the_shipped_model():
     table = load_table(shipped_table_path("table1_decision_scheme"))
-    trained = model_io.dumps(model.train(table, seed=0))
-    assert json.loads(trained) == json.loads(model_io.DEFAULT_MODEL.read_text())
+    first = model.train(table, seed=0)
+    assert model_io.dumps(model.train(table, seed=0)) == model_io.dumps(first)  # same machine: bit for bit
+    # BP candidates trained for hundreds of epochs diverge with another numpy build's rounding (the
+    # chosen one does not); what the robot uses, and the choice itself, must reproduce
+    def used(leaves):
+        return [(path, value) for path, value in leaves if not path.startswith("/selection/bp/candidates")]
+
+    trained = used(_leaves(json.loads(model_io.dumps(first))))
+    shipped = used(_leaves(json.loads(model_io.DEFAULT_MODEL.read_text())))
+    assert [path for path, _ in trained] == [path for path, _ in shipped]
+    for (path, got), (_, want) in zip(trained, shipped, strict=True):
+        if isinstance(want, float) and not isinstance(got, str):
+            # another numpy build rounds the training's sums differently, in the ninth digit
+            assert got == pytest.approx(want, rel=1e-6, abs=1e-9), path
+        else:
+            assert got == want, path
 
 
 def test_inconsistent_table_is_refused_with_its_boundary_region():
