@@ -46,7 +46,8 @@ def run(args) -> int:
     write_json(args.json, document)
     sys.stderr.write(summary_table(scenario.name, summary))
     if args.video:
-        sys.stderr.write(f"video: {args.video}\n")
+        written = os.path.exists(args.video)
+        sys.stderr.write(f"video: {args.video}\n" if written else f"video: {args.video} not written (see above)\n")
     return 0
 
 

@@ -124,6 +124,7 @@ class Episode:
         self.rng = np.random.default_rng(self.seed)
         self.client = connect(self.gui)
         self.renderer = open_renderer(self.client)  # before any body: the EGL plugin needs that
+        self._built_from = self.rng.bit_generator.state  # the video's copy of the scene draws from it too
         self.scene = build(self.client, self.scenario, self.rng, seed=self.seed)
         self.sim = self.scene.sim
         self.robot = self.scene.robot
@@ -159,9 +160,8 @@ class Episode:
             from workcell.episode.video import VideoRecorder
 
             eye, target = self._video_view()
-            self.video = VideoRecorder(self.sim, self.video_path, eye_m=eye, target_m=target,
-                                       renderer=self.renderer.flag,
-                                       follow=lambda: self.robot.tcp_pose().position_m)
+            self.video = VideoRecorder(self.sim, self.video_path, self.scene, self._built_from, eye_m=eye,
+                                       target_m=target, follow=self._video_target)
 
     def close(self) -> None:
         if self.video is not None:
@@ -395,12 +395,19 @@ class Episode:
             if isinstance(bin_, RackBin):
                 bin_.convey()
 
+    VIDEO_EYE_FROM_TCP_M = (-0.5, 1.3, 0.7)
+    """The recorder's eye from the hand: in the alley, up the row to the left and above, the canopy face
+    seen at a slant and the lift's column beside the hand (from the right, the camera mast stands in
+    front of it). docs/episodes.md gives how it was chosen."""
+
     def _video_view(self) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
-        """Behind and to the left of the platform, looking at the hand (the recorder then follows it): from
-        the right, the lift's column and the camera mast stand between the eye and the hand."""
-        target = self.robot.tcp_pose().position_m
-        eye = target + np.array([-1.1, 1.2, 0.45])
+        """Eye and target of the recorder at the start; it then follows the hand (:meth:`_video_target`)."""
+        target = self._video_target()
+        eye = target + np.array(self.VIDEO_EYE_FROM_TCP_M)
         return tuple(eye.tolist()), tuple(target.tolist())
+
+    def _video_target(self) -> np.ndarray:
+        return self.robot.tcp_pose().position_m
 
     # --- the whole episode ----------------------------------------------------------------------------
 
@@ -421,7 +428,10 @@ class Episode:
         self.land(wait=True)
         fruits = self.referee.fruits()
         if self.video is not None:
-            self.video.close()
+            try:
+                self.video.close()
+            except RuntimeError as exc:  # a lost video is no reason to lose the episode
+                log.warning("%s", exc)
             self.video = None
         errors = self.mover.tracking_errors_m
         return EpisodeResult(

@@ -28,7 +28,7 @@ import pybullet as p
 from workcell.core.rotations import quaternion_about_z
 from workcell.core.scenario import SpeciesConfig
 from workcell.core.sim import Simulation
-from workcell.world.meshes import MeshFiles, ellipsoid_mesh
+from workcell.world.meshes import FULL_DETAIL, MeshFiles, ellipsoid_mesh
 
 log = logging.getLogger(__name__)
 
@@ -217,7 +217,7 @@ class Fruit:
 
 
 def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, yaw_rad: float,
-                      meshes: MeshFiles) -> tuple[int, int]:
+                      meshes: MeshFiles, subdivisions: int = FULL_DETAIL.fruit_subdivisions) -> tuple[int, int]:
     """Create the fruit's body hanging still below its attachment; return (body id, stem constraint id).
 
     The fruit's local z is the stem axis (vertical at build), x its major equatorial axis turned by
@@ -227,7 +227,7 @@ def create_fruit_body(client: int, traits: FruitTraits, centre_m: np.ndarray, ya
     col_v, _, _ = ellipsoid_mesh(semi, 2)
     collision = p.createCollisionShape(p.GEOM_MESH, vertices=col_v.tolist(), physicsClientId=client)
     visual = p.createVisualShape(
-        p.GEOM_MESH, fileName=meshes.unit_sphere(3, true_mean=True), meshScale=semi.tolist(),
+        p.GEOM_MESH, fileName=meshes.unit_sphere(subdivisions, true_mean=True), meshScale=semi.tolist(),
         rgbaColor=(*traits.colour_rgb, 1.0), specularColor=(0.3, 0.3, 0.3), physicsClientId=client)
     stem_len = traits.stem_length_m
     stem_visual = p.createVisualShape(

@@ -14,11 +14,31 @@ import io
 import os
 import shutil
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from workcell.core.output import atomic_write_bytes
+
+
+@dataclass(frozen=True)
+class MeshDetail:
+    """How finely the drawn (visual) ellipsoids are tessellated: icosphere subdivisions per kind.
+
+    Only what is drawn changes; collision shapes, placement and the random draws do not, so a scene built
+    at another detail is the same scene (the video's copy, :mod:`workcell.episode.video`)."""
+
+    fruit_subdivisions: int = 3
+    """1,280 triangles a fruit: the cameras' close looks measure these surfaces to a tenth of a mm."""
+    leaf_subdivisions: int = 1
+    """80 triangles a leaf cluster."""
+
+
+FULL_DETAIL = MeshDetail()
+"""What the robot's cameras see."""
+VIEW_DETAIL = MeshDetail(fruit_subdivisions=1, leaf_subdivisions=0)
+"""For watching, not measuring: 80 triangles a fruit, 20 a leaf cluster (a quarter of the triangles)."""
 
 
 @functools.cache

@@ -27,11 +27,10 @@ import pybullet as p
 
 from workcell.core.rotations import matrix_from_quaternion, quaternions_z_to
 from workcell.core.scenario import FruitingWallConfig, LeafConfig, RoundCanopyConfig
-from workcell.world.meshes import MeshFiles, unit_icosphere, write_obj
+from workcell.world.meshes import FULL_DETAIL, MeshFiles, unit_icosphere, write_obj
 
 SPUR_RADIUS_M = 0.006
 MAX_SPUR_LENGTH_M = 0.45
-LEAF_MESH_SUBDIVISIONS = 1
 LEAVES_PER_BODY = 100  # visual shapes per leaf body
 
 
@@ -297,7 +296,8 @@ def wood_mesh(a: np.ndarray, b: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, 
     return np.concatenate(verts), np.concatenate(norms), np.concatenate(faces)
 
 
-def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes: MeshFiles) -> list[int]:
+def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes: MeshFiles,
+                       subdivisions: int = FULL_DETAIL.leaf_subdivisions) -> list[int]:
     """Leaf clusters as a few static bodies: one merged mesh each (visual), boxes when they collide.
 
     Each body's leaves are baked into ONE mesh file (:func:`leaf_mesh`), not a visual shape array:
@@ -314,7 +314,7 @@ def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes:
             path = Path(folder) / f"{tree.name}_leaves_{start}.obj"  # a unique name: EGL caches by name
             write_obj(path, *leaf_mesh(np.array([tree.leaf_centres[i] - origin for i in idx]),
                                        np.array([tree.leaf_semi_axes[i] for i in idx]),
-                                       np.array([tree.leaf_orientations[i] for i in idx])))
+                                       np.array([tree.leaf_orientations[i] for i in idx]), subdivisions))
             visual = p.createVisualShape(p.GEOM_MESH, fileName=str(path), rgbaColor=(*cfg.colour_rgb, 1.0),
                                          specularColor=(0.05, 0.05, 0.05), physicsClientId=client)
             collision = -1
@@ -329,10 +329,10 @@ def create_leaf_bodies(client: int, tree: TreeGeometry, cfg: LeafConfig, meshes:
     return bodies
 
 
-def leaf_mesh(centres: np.ndarray, semi_axes: np.ndarray,
-              quats_xyzw: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Vertices, unit normals and triangles of leaf-cluster ellipsoids (once-subdivided icospheres)."""
-    unit, faces = unit_icosphere(LEAF_MESH_SUBDIVISIONS)
+def leaf_mesh(centres: np.ndarray, semi_axes: np.ndarray, quats_xyzw: np.ndarray,
+              subdivisions: int = FULL_DETAIL.leaf_subdivisions) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices, unit normals and triangles of leaf-cluster ellipsoids (subdivided icospheres)."""
+    unit, faces = unit_icosphere(subdivisions)
     rot = matrix_from_quaternion(quats_xyzw)  # (N, 3, 3)
     local = unit[None] * semi_axes[:, None, :]  # (N, V, 3)
     verts = np.einsum("nij,nvj->nvi", rot, local) + centres[:, None, :]

@@ -24,7 +24,7 @@ from workcell.world.fruit import (
     StemMonitor,
     create_fruit_body,
 )
-from workcell.world.meshes import MeshFiles
+from workcell.world.meshes import FULL_DETAIL, MeshDetail, MeshFiles
 from workcell.world.orchard import (
     TreeGeometry,
     create_leaf_bodies,
@@ -190,8 +190,10 @@ class Scene:
 
 
 def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simulation | None = None, *,
-          seed: int | None = None, with_robot: bool = True) -> Scene:
+          seed: int | None = None, with_robot: bool = True, detail: MeshDetail = FULL_DETAIL) -> Scene:
     """Build ``scenario``'s scene on ``client`` from ``rng`` (``seed`` is only recorded in the JSON).
+
+    ``detail``: how finely fruit and leaves are drawn; the same ``rng`` state gives the same scene at any.
 
     Raises InputError when the scenario's fruit cannot all be placed (too many for the working section).
     """
@@ -206,12 +208,12 @@ def build(client: int, scenario: Scenario, rng: np.random.Generator, sim: Simula
         trees = []
         for geo in geometries:
             wood = create_wood_body(client, geo, scenario.orchard.wood_colour_rgb)
-            leaves = create_leaf_bodies(client, geo, scenario.orchard.leaves, meshes)
+            leaves = create_leaf_bodies(client, geo, scenario.orchard.leaves, meshes, detail.leaf_subdivisions)
             trees.append(Tree(geo.name, tuple(float(v) for v in geo.base_m), geo.height_m, wood, tuple(leaves),
                               scenario.orchard.leaves.collide, len(geo.seg_r), len(geo.leaf_centres), geo))
         fruits = []
         for k, (traits, centre, yaw) in enumerate(placed):
-            body, stem = create_fruit_body(client, traits, centre, yaw, meshes)
+            body, stem = create_fruit_body(client, traits, centre, yaw, meshes, detail.fruit_subdivisions)
             anchor = centre + (0.0, 0.0, 0.5 * traits.dims_m[2] + traits.stem_length_m)
             fruits.append(Fruit(client, f"f{k:02d}", traits, body, stem, anchor))
         robot = _create_robot(client, scenario) if with_robot else None
