@@ -159,6 +159,8 @@ class CollisionChecker(CheckerBase):
         world: PlanningWorldLike | None = None,
         obstacle_slack_m: float = 0.0,
     ) -> None:
+        if world is not None:
+            world.refresh()  # before its bodies are named: a sensed world rebuilds them here
         robot_arm_joints, tcp_link, urdf_path, robot_tree = self._init_rules(
             client, robot, obstacle_body_ids, allowed_body_ids, margin_m, target, world, obstacle_slack_m)
 
@@ -166,7 +168,6 @@ class CollisionChecker(CheckerBase):
         if world is None:
             self.twin_id = load_twin(client, urdf_path, (np.array(frame_pos) + PARK_OFFSET_M).tolist(), frame_orn)
         else:
-            world.refresh()
             self.twin_id = world.twin_id
         client = self.client  # from here on: the twin's client
         # pybullet places a base by its inertial frame, which merging moves: the twin's base pose that puts

@@ -10,7 +10,7 @@ import pytest
 
 from tests.helpers.cli import REPO
 from workcell.episode.lifecycle import Episode
-from workcell.episode.video import SceneCopy
+from workcell.world.replica import SceneCopy
 
 SMALL = REPO / "tests" / "data" / "apple_small.toml"
 CENSUS_SIZE_PX = (240, 180)

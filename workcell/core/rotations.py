@@ -16,6 +16,7 @@ commit that introduced this module.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 
 import numpy as np
@@ -52,9 +53,10 @@ def quaternion_from_matrix(matrix: np.ndarray) -> np.ndarray:
 def quaternion_about_z(angle_rad: float) -> tuple[float, float, float, float]:
     """The quaternion (x, y, z, w) of a turn by ``angle_rad`` about z: pybullet's
     ``getQuaternionFromEuler((0, 0, angle_rad))`` bit for bit (Bullet normalises what it computes)."""
-    q = Rotation.from_euler("z", float(angle_rad)).as_quat()
-    q = q / np.linalg.norm(q)
-    return (float(q[0]), float(q[1]), float(q[2]), float(q[3]))
+    half = 0.5 * float(angle_rad)
+    s, c = math.sin(half), math.cos(half)
+    norm = math.sqrt(s * s + c * c)  # Bullet's arithmetic (a BLAS norm or scipy's rounds 1 ulp apart)
+    return (0.0, 0.0, s / norm, c / norm)
 
 
 def quaternions_z_to(directions: np.ndarray) -> np.ndarray:

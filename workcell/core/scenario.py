@@ -18,7 +18,7 @@ import tomllib
 import typing
 from dataclasses import MISSING, dataclass, field, fields, is_dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
@@ -203,6 +203,10 @@ class EpisodeConfig:
     wrist_sweep: bool = True
     """When the work list runs out: the wrist camera looks into the canopy from a few views in the aisle
     in front of it, across to the other side, for fruit the platform cameras never saw."""
+    world_model: Literal["sensed", "privileged"] = "privileged"
+    """What the robot plans against: "sensed", the occupancy map of its own depth frames and the fruit it
+    perceived (workcell/skills/sensed_world.py); "privileged", a copy of the simulator's true wood and
+    fruit, labelled as the upper bound (workcell/skills/privileged.py)."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -25,6 +25,7 @@ import numpy as np
 
 from perception.camera import CameraModel
 from perception.capture import capture
+from perception.detect import DetectorSettings
 from perception.pipeline import Percept, perceive_frame, sees_past, view_quality
 from perception.types import Frame
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
@@ -42,7 +43,14 @@ from workcell.skills.grasp_poses import TcpPose
 from workcell.skills.mover import Mover, StageClock, candidate_approaches
 from workcell.skills.privileged import PrivilegedAccess
 from workcell.skills.reach import TRAVEL_CONFIGURATION, back_to_pre_grasp, clear_start, to_pre_grasp, to_view
-from workcell.skills.sensing import perception_settings, species_priors, survey, sweep_poses
+from workcell.skills.sensed_world import SensedWorld
+from workcell.skills.sensing import (
+    perception_settings,
+    platform_camera,
+    species_priors,
+    survey_views,
+    sweep_poses,
+)
 from workcell.world.bins import RackBin
 from workcell.world.scene import Scene, build
 
@@ -105,8 +113,12 @@ class Episode:
     """One seeded episode on its own pybullet client."""
 
     def __init__(self, scenario: Scenario | str, seed: int, *, gui: bool = False, video_path=None,
-                 chooser: GraspChooser | None = None) -> None:
+                 chooser: GraspChooser | None = None, world_model: str | None = None) -> None:
+        """``world_model``: "sensed" or "privileged" (None: the scenario's ``episode.world_model``)."""
         self.scenario = load_scenario(scenario) if isinstance(scenario, str) else scenario
+        self.world_model_name = world_model or self.scenario.episode.world_model
+        if self.world_model_name not in ("sensed", "privileged"):
+            raise ValueError(f"world_model must be 'sensed' or 'privileged', got {self.world_model_name!r}")
         self.seed = int(seed)
         self.gui = gui
         self.video_path = video_path
@@ -135,12 +147,17 @@ class Episode:
         self.settings = perception_settings(self.scenario)
         self.wrist_settings = perception_settings(self.scenario, close_up=True)
         self.wrist_camera = CameraModel.from_config(self.scenario.camera.wrist, "camera.wrist")
-        self.privileged = PrivilegedAccess(self.scene)
-        self.planning_world = self.privileged.planning_world(PLANNING_CLEARANCE_M)
-        self.mover = Mover(self.robot, self.sim, self.privileged.obstacles, self.scenario.planner, self.rng,
+        if self.world_model_name == "sensed":
+            scene = self.scene
+            self.world_model = SensedWorld(self.scenario, self.robot, self.priors, scene.bins,
+                                           clipper=scene.clip_at, colour_tolerance=DetectorSettings().colour_tolerance)
+        else:
+            self.world_model = PrivilegedAccess(self.scene)
+        self.planning_world = self.world_model.planning_world(PLANNING_CLEARANCE_M)
+        self.mover = Mover(self.robot, self.sim, self.world_model.obstacles, self.scenario.planner, self.rng,
                            self.clock, world=self.planning_world)
         self.skills = SkillContext(self.robot, self.sim, self.mover, self.clock, self.scenario, self.priors,
-                                   self.privileged, self.scene.bin_for_grade)
+                                   self.world_model, self.scene.bin_for_grade)
         self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices)
         self.worklist = WorkList(self.scenario.episode.working_section,
                                  swept=not self.scenario.episode.wrist_sweep)  # the wrist sweep, once an episode
@@ -151,6 +168,8 @@ class Episode:
         self.sim_t0 = self.sim.sim_time_s
         from workcell.skills.motion import command
 
+        if isinstance(self.world_model, SensedWorld):
+            self.survey()  # the sensed map starts unknown: a first look before the arm moves
         start = clear_start(self.skills, self.seed)
         self.robot.set_arm_q(start)  # the episode starts with the arm at its ready pose,
         command(self.robot, start, np.zeros_like(start))  # and the servos hold it there (not the load pose)
@@ -170,6 +189,9 @@ class Episode:
         if getattr(self, "planning_world", None) is not None:
             self.planning_world.close()
             self.planning_world = None
+        if isinstance(getattr(self, "world_model", None), SensedWorld):
+            self.world_model.close()
+        self.world_model = None
         if self.client is not None:
             close_client(self.client, self.renderer)
         self.client = None
@@ -186,7 +208,12 @@ class Episode:
     def survey(self) -> list[Percept]:
         """Fruit seen by the platform camera stack inside the working section (each once, best view)."""
         with self.clock.timed("perception"):
-            percepts = survey(self.client, self.scenario, self.renderer, self.priors, self.settings)
+            views = survey_views(self.client, self.scenario, self.renderer, self.priors, self.settings)
+            if isinstance(self.world_model, SensedWorld):
+                camera = platform_camera(self.scenario)
+                for frame, found in zip(views.frames, views.per_camera, strict=True):
+                    self.world_model.integrate(frame, camera, found)
+            percepts = views.percepts
         section = self.scenario.episode.working_section
         return [q for q in percepts if section.contains(np.asarray(q.measurement.centre_world_m), -0.05)]
 
@@ -233,6 +260,8 @@ class Episode:
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
             self._last_wrist_frame = frame
             percepts = perceive_frame(frame, self.priors, self.wrist_settings)
+            if isinstance(self.world_model, SensedWorld):
+                self.world_model.integrate(frame, self.wrist_camera, percepts)
         self.worklist.note_discoveries(percepts, visible_min)
         return percepts
 
@@ -330,7 +359,7 @@ class Episode:
             return AttemptResult(0, False, Stage.REACH, "perception found no free approach direction", unreachable=True)
         if self.hand.configuration != TRAVEL_CONFIGURATION:
             self.hand.preshape(TRAVEL_CONFIGURATION, self.sim)
-        fruit_body = self.privileged.target_body_at(np.asarray(m.centre_world_m, dtype=float))
+        fruit_body = self.world_model.target_body_at(np.asarray(m.centre_world_m, dtype=float))
         ranked = self.choose(target.percept).configurations[:self.scenario.episode.max_attempts]
         move, blocked_lines = to_pre_grasp(self.skills, target, approaches, ranked, fruit_body)
         if move is None and not blocked_lines:
@@ -443,9 +472,9 @@ class Episode:
 
 
 def run_episode(scenario: Scenario | str, seed: int, *, video_path=None, gui: bool = False,
-                chooser: GraspChooser | None = None, progress=None) -> EpisodeResult:
+                chooser: GraspChooser | None = None, progress=None, world_model: str | None = None) -> EpisodeResult:
     """Build, run and close one episode."""
-    episode = Episode(scenario, seed, gui=gui, video_path=video_path, chooser=chooser)
+    episode = Episode(scenario, seed, gui=gui, video_path=video_path, chooser=chooser, world_model=world_model)
     try:
         episode.reset()
         return episode.run(progress=progress)

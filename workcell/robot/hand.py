@@ -351,10 +351,15 @@ class Hand:
                 total -= on_a
         return total
 
-    def palm_contact_n(self, object_body_id: int) -> float:
-        return sum(pt[9] for pt in p.getContactPoints(bodyA=self.body_id, bodyB=object_body_id,
-                                                       linkIndexA=self.palm_link, physicsClientId=self.client)
-                   if pt[8] < 0.0)
+    def palm_contact_n(self, object_body_id: int | None = None) -> float:
+        """The palm pad's normal force (N): from ``object_body_id`` (a lab's known object), or, as the pad
+        feels it, from anything outside the robot (None)."""
+        if object_body_id is None:
+            points = p.getContactPoints(bodyA=self.body_id, linkIndexA=self.palm_link, physicsClientId=self.client)
+        else:
+            points = p.getContactPoints(bodyA=self.body_id, bodyB=object_body_id, linkIndexA=self.palm_link,
+                                        physicsClientId=self.client)
+        return sum(pt[9] for pt in points if pt[8] < 0.0 and pt[2] != self.body_id)
 
     def joint_limit_violation_rad(self) -> float:
         """How far the worst finger or spread joint is beyond its limit (0 when all are inside): the

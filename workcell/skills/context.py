@@ -1,11 +1,12 @@
 """What the robot's skills act with: its arm and hand, the planner/executor, the clocks, the bins' layout
-and the labelled truth reads (:mod:`workcell.skills.privileged`); never the scene itself."""
+and its world model (:class:`WorldModel`: the sensed one of :mod:`workcell.skills.sensed_world`, or the
+labelled truth of :mod:`workcell.skills.privileged`); never the scene itself."""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -14,7 +15,32 @@ from workcell.core.scenario import Scenario
 from workcell.core.sim import Simulation
 from workcell.robot.arm import Robot
 from workcell.skills.mover import Mover, StageClock
-from workcell.skills.privileged import PrivilegedAccess
+
+
+class WorldModel(Protocol):
+    """What the skills ask of the world the robot believes in. Fruit go by the model's own ids."""
+
+    def target_body_at(self, centre_m: np.ndarray) -> int | None:
+        """The fruit at ``centre_m`` (the one a grasp there goes to)."""
+
+    def fruit_touching_robot(self) -> tuple[int, ...]:
+        """Fruit pressing on the robot now: soft contacts the next motion may start from."""
+
+    def neighbours_of(self, centre_m: np.ndarray, within_m: float) -> tuple[int, ...]:
+        """Hanging fruit within ``within_m`` of ``centre_m``, which the fingers may brush aside."""
+
+    def obstacles(self) -> tuple[int, ...] | None:
+        """What the planner avoids (None: every body of its planning world)."""
+
+    def needs_clip(self, fruit: int | None) -> bool:
+        """Whether that fruit is harvested by cutting its stem."""
+
+    def clip_stem(self, fruit: int | None) -> None:
+        """Actuate the clipper on the fruit the hand holds."""
+
+    def picked(self, fruit: int | None) -> None:
+        """The hand took that fruit off its stem."""
+
 
 TOUCH_N = 0.2
 """A tactile reading above this normal force is a touch."""
@@ -33,7 +59,7 @@ class SkillContext:
     """The configuration the robot is given (species priors, grading rule, grip force), not the scene."""
     priors: tuple[SpeciesPrior, ...]
     """What the robot knows of each species before it looks (:func:`workcell.skills.sensing.species_priors`)."""
-    privileged: PrivilegedAccess
+    world_model: WorldModel
     bin_for_grade: Callable[[str], Any]
     """The bin of a grade: the workcell's layout (the rack rides on the robot), known to it by design."""
     bin_q: dict[str, np.ndarray] = field(default_factory=dict)

@@ -2,8 +2,8 @@
 pull (twisting, checked, or after the clipper), weigh, carry over the bin, let go.
 
 Each step decides on what the robot senses: the fingers' tactile readings, the wrist force sensor, the
-joint encoders. The fruit bodies the checks may allow and the clipper come through the labelled truth
-reads of :mod:`workcell.skills.privileged`; the outcome is the referee's.
+joint encoders. The fruit the checks may allow and the clipper come through the world model
+(:class:`workcell.skills.context.WorldModel`); the outcome is the referee's.
 """
 
 from __future__ import annotations
@@ -55,14 +55,14 @@ def grasp_and_place(ctx: SkillContext, target: Target, configuration: int) -> At
     centre = np.asarray(m.centre_world_m, dtype=float)
     radius = m.diameter_m / 2
     chosen = target.approach
-    hand, sim, mover, privileged = ctx.hand, ctx.sim, ctx.mover, ctx.privileged
-    fruit_body = privileged.target_body_at(centre)  # the body at the point the hand goes to (what the pads will feel)
+    hand, sim, mover, world_model = ctx.hand, ctx.sim, ctx.mover, ctx.world_model
+    fruit_body = world_model.target_body_at(centre)  # the body at the point the hand goes to (what the pads will feel)
     target.mark(Stage.REACH, sim.sim_time_s)
     hand.preshape(configuration, sim)  # the arm holds still meanwhile: the tare is at rest
     tare = hand.external_force_n()  # the hand at rest before it touches the fruit: the sensor's zero
     grasp = grasp_pose(configuration, centre, 2 * radius, chosen.grasp.quaternion_xyzw)
     allowance = target_allowance(fruit_body, centre, radius)
-    checker = mover.checker(allowed=privileged.neighbours_of(centre, NEIGHBOUR_RADIUS_M), target=allowance)
+    checker = mover.checker(allowed=world_model.neighbours_of(centre, NEIGHBOUR_RADIUS_M), target=allowance)
     try:
         path, why = mover.straight(checker, mover.current_q(), grasp)
     finally:
@@ -79,21 +79,22 @@ def grasp_and_place(ctx: SkillContext, target: Target, configuration: int) -> At
 
     target.mark(Stage.GRASP, sim.sim_time_s)
     # detach: pull back along the approach, twisting (apples) or clipped first (citrus)
-    clip = privileged.needs_clip(fruit_body)
+    clip = world_model.needs_clip(fruit_body)
     path, why = pull_path(ctx, grasp, chosen.approach_world,
-                          ((fruit_body,) if fruit_body is not None else ()) + privileged.neighbours_of(
+                          ((fruit_body,) if fruit_body is not None else ()) + world_model.neighbours_of(
                               centre, NEIGHBOUR_RADIUS_M),
                           twists_rad=() if clip else (TWIST_RAD, -TWIST_RAD, TWIST_RAD / 2, -TWIST_RAD / 2))
     if path is None:  # planned before the stem is cut: a blocked pull-back leaves the fruit on its stem
         hand.open(sim)
         return AttemptResult(configuration, False, Stage.DETACH, why)
     if clip:
-        privileged.clip_stem(fruit_body)  # the clipper on the hand cuts the stem while the fingers hold
+        world_model.clip_stem(fruit_body)  # the clipper on the hand cuts the stem while the fingers hold
     mover.execute(path, velocity_scale=DETACH_SPEED_SCALE)
     load_n = settle_and_weigh(ctx, tare)
     if ctx.fingers_touching() < 2:
         hand.open(sim)
         return AttemptResult(configuration, False, Stage.DETACH, "the fruit slipped out of the hand")
+    world_model.picked(fruit_body)  # in the hand: its place on the tree is free now
     if not is_free_load(load_n, m.weight_kg):  # a transient (the fruit settling, a brushed neighbour)
         load_n = settle_and_weigh(ctx, tare)
     mass_kg = weighed_kg(load_n)
@@ -166,7 +167,7 @@ def place(ctx: SkillContext, grade: str, fruit_body: int | None, fruit_in_tcp: n
     shoulder = ctx.robot.link_pose("shoulder_link").position_m
     pose = drop_pose(point, point - shoulder)
     pose = TcpPose(point - pose.rotation() @ fruit_in_tcp, pose.quaternion_xyzw)  # the fruit over the bin
-    allowed = ((fruit_body,) if fruit_body is not None else ()) + ctx.privileged.fruit_touching_robot()
+    allowed = ((fruit_body,) if fruit_body is not None else ()) + ctx.world_model.fruit_touching_robot()
     checker = mover.checker(allowed=allowed)
     checker.attach_sphere(radius_m, fruit_in_tcp)  # the held fruit must clear the wood as well
     try:
@@ -220,8 +221,7 @@ def let_go(ctx: SkillContext, fruit_body: int | None, timeout_s: float = 1.0) ->
     hand.open(sim, timeout_s=timeout_s)
 
     def hand_empty() -> bool:  # tactile: no phalanx and no palm contact left
-        return ctx.fingers_touching() == 0 and (
-            fruit_body is None or hand.palm_contact_n(fruit_body) < TOUCH_N)
+        return ctx.fingers_touching() == 0 and hand.palm_contact_n() < TOUCH_N
 
     if not sim.run_for(RELEASE_WAIT_S, until=hand_empty) and ctx.fingers_touching() > 0:
         hand.preshape(release_configuration(hand.configuration), sim, timeout_s=RELEASE_SWING_S)

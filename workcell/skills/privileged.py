@@ -84,6 +84,9 @@ class PrivilegedAccess:
         fruit = self._scene.fruit_of_body(fruit_body) if fruit_body is not None else None
         return fruit is not None and fruit.detach_method == "clip"
 
+    def picked(self, fruit_body: int | None) -> None:
+        """Nothing to update: the truth world follows the scene by itself."""
+
     def clip_stem(self, fruit_body: int) -> None:
         """The clipper on the hand cuts the held fruit's stem (idealisation: it finds the stem of the
         simulated body, and cuts only one still attached). Stands for: a clipper actuated blind."""

@@ -2,8 +2,7 @@
 line into the canopy, other arm postures where it is blocked), the way back to it, the sweep's views.
 
 The robot acts on its joint encoders, the percept's centre, size and free directions, and the planning
-world; the fruit bodies it may touch come through the labelled truth reads of
-:mod:`workcell.skills.privileged`.
+world; the fruit it may touch come through its world model (:class:`workcell.skills.context.WorldModel`).
 """
 
 from __future__ import annotations
@@ -82,7 +81,7 @@ def approach_is_open(ctx: SkillContext, checker: CollisionChecker, pre_grasp_q: 
     checker.set_hand_q(ctx.hand.preshape_q(configuration))
     saved, checker.target = checker.target, allowance
     saved_allowed = checker.allowed_body_ids
-    checker.allowed_body_ids = saved_allowed | set(ctx.privileged.neighbours_of(centre_m, NEIGHBOUR_RADIUS_M))
+    checker.allowed_body_ids = saved_allowed | set(ctx.world_model.neighbours_of(centre_m, NEIGHBOUR_RADIUS_M))
     try:
         with checker.session():
             if not checker.is_valid(pre_grasp_q):
@@ -121,7 +120,7 @@ def to_pre_grasp(ctx: SkillContext, target: Target, approaches: list[ApproachPos
     mover = ctx.mover
     # No contact with the target on the way to the pre-grasp pose: a path that grazes it there pushes
     # it off its stem (the fingers sweep sideways past it). Only the straight approach may touch it.
-    checker = mover.checker(allowed=ctx.privileged.fruit_touching_robot())
+    checker = mover.checker(allowed=ctx.world_model.fruit_touching_robot())
     # The fingers are still swinging to the travel shape when the reach starts (the preshape after a
     # release finishes on the way): checked with the shape they would have arrived at the canopy in,
     # the path from the bins let a finger still in the last grasp's place sweep a neighbour off.
@@ -182,9 +181,9 @@ def back_to_pre_grasp(ctx: SkillContext, target: Target) -> AttemptResult:
     """After a failed grasp: hand open (the travel shape), straight back to the pre-grasp pose."""
     ctx.hand.preshape(TRAVEL_CONFIGURATION, ctx.sim)
     m = target.percept.measurement
-    fruit_body = ctx.privileged.target_body_at(target.centre_m)
+    fruit_body = ctx.world_model.target_body_at(target.centre_m)
     allowance = target_allowance(fruit_body, target.centre_m, m.diameter_m / 2)
-    checker = ctx.mover.checker(allowed=ctx.privileged.fruit_touching_robot(), target=allowance)
+    checker = ctx.mover.checker(allowed=ctx.world_model.fruit_touching_robot(), target=allowance)
     try:
         path, why = ctx.mover.straight(checker, ctx.mover.current_q(), target.approach.pre_grasp)
     finally:
@@ -198,7 +197,7 @@ def back_to_pre_grasp(ctx: SkillContext, target: Target) -> AttemptResult:
 def to_view(ctx: SkillContext, pose: TcpPose) -> tuple[bool, str]:
     """Plan and move the TCP to ``pose`` (a camera view of the sweep); whether it got there, or why not."""
     mover = ctx.mover
-    checker = mover.checker(allowed=ctx.privileged.fruit_touching_robot())
+    checker = mover.checker(allowed=ctx.world_model.fruit_touching_robot())
     try:
         res = mover.ik(checker, pose, [mover.current_q(), *ctx.ik_seeds()])
         move = mover.plan_to(checker, res.q) if res.ok else None

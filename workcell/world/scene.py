@@ -151,6 +151,16 @@ class Scene:
         """Cut a fruit's stem (the harvest's clipper; the episode calls this while the hand holds it)."""
         return self.monitor.clip(self.fruit(fruit_id), self.sim.sim_time_s)
 
+    def clip_at(self, point_m: np.ndarray, reach_m: float) -> None:
+        """The clipper, actuated where the hand is: it cuts the stem of the hanging fruit whose centre is
+        nearest ``point_m`` within ``reach_m`` (the fruit between the fingers), or nothing. Nothing about
+        what it cut flows back: the robot learns it from the wrist's load and the fingers."""
+        point = np.asarray(point_m, dtype=float)
+        near = [(float(np.linalg.norm(f.position_m() - point)), f) for f in self.fruits if f.attached]
+        near = [(d, f) for d, f in near if d <= reach_m]
+        if near:
+            self.monitor.clip(min(near, key=lambda item: item[0])[1], self.sim.sim_time_s)
+
     def to_json(self) -> dict[str, Any]:
         """The ground truth of the ``scene`` JSON contract (docs/architecture.md)."""
         fruits = []

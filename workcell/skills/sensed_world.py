@@ -1,0 +1,349 @@
+"""The robot's world model from its own sensing: the occupancy map of every depth frame it took, the
+fruit it perceived as balls, and the planning world built from the two.
+
+This is ``episode.world_model = "sensed"`` (the honest mode); :mod:`workcell.skills.privileged` is the
+labelled upper bound that hands the robot the simulator's truth. Both answer the same questions for the
+skills (:class:`SensedWorld` has the methods of :class:`~workcell.skills.privileged.PrivilegedAccess`),
+so the skills do not know which one they act on.
+
+What goes in: frames (pixels, depth and the camera's pose from the joint encoders), the percepts
+perception made of them, the robot's own joint encoders (to cut its own body out of the frames, as
+MoveIt's self filter does, by drawing the robot's model from the same camera), and what the robot
+knows by design: the ground is flat at z = 0, where its ground bins stand, the working section it
+faces, and its species' harvest method. Nothing here reads the scene.
+
+What the planner avoids (:meth:`SensedWorld.blocked`):
+
+- voxels occupied by anything but foliage (foliage the hand pushes through when the scenario's leaves
+  do not collide), grown by one voxel: a ray passing a thin spur's voxel clears it, and the grown map
+  holds every wood point the survey saw (docs/episodes.md gives the figures);
+- unknown voxels by ``unknown``: "free" (the default, as MoveIt's OctoMap planning scene treats them:
+  the arm may meet hidden wood, senses it and backs off), or "occupied" inside the canopy box (the
+  working section grown by ``CANOPY_MARGIN_M``), which keeps the arm out of every place no camera saw
+  and leaves most fruit behind leaves unreachable (docs/episodes.md gives both);
+- every perceived fruit as a ball of its largest semi-axis (the voxels of its surface carved out), so
+  that the target and the neighbours the fingers may brush aside can be told from the wood.
+
+Identities are the robot's own: fruit ids are indices of :attr:`SensedWorld.fruit` (tracks of
+percepts that coincide, :func:`perception.pipeline.same_fruit`), never simulated body ids.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+import pybullet as p
+from scipy import ndimage
+
+from perception.camera import CameraModel
+from perception.capture import capture, tiny_renderer
+from perception.colour import chromaticity, species_labels
+from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, boxes
+from perception.pipeline import Percept, same_fruit, sees_past
+from perception.types import Frame, Measurement, SpeciesPrior
+from planning.pybullet_checker import base_link_frame, load_twin
+from workcell.skills.planning_world import (
+    BULLET_CONTACT_BREAKING_THRESHOLD_M,
+    DEFAULT_CLEARANCE_M,
+    DEFAULT_DISTANCE_RANGE_M,
+    PlanningWorld,
+)
+from workcell.world.bins import Bin
+from workcell.world.orchard import MAX_COMPOUND_CHILDREN, spatial_groups
+
+log = logging.getLogger(__name__)
+
+CANOPY_MARGIN_M = 0.10
+"""The canopy box, where unknown space counts as occupied: the working section grown by this much."""
+GRID_MARGIN_M = (0.8, 0.6, 0.4)
+"""The map covers the working section grown by this much (the aisle in front of it, both sides, above)."""
+FRUIT_CARVE_MARGIN_M = 0.015
+"""A perceived fruit's ball carves its surface voxels out of the obstacles up to this beyond its radius."""
+UNGROWN_NEAR_FRUIT_M = 0.04
+"""Within this of a perceived fruit's surface the wood voxels are not grown: the fingers wrap the fruit
+there, beside the spur it hangs on, which the grown map would wall in."""
+SELF_FILTER_MARGIN_M = 0.03
+"""A return within this of the robot's own drawn depth is the robot, not the world."""
+SELF_FILTER_SIZE_PX = (320, 240)
+"""The robot's model is drawn at this size for the self filter, its outline grown by
+``SELF_FILTER_GROW_PX`` (pixels of the frame) so that the edges of the fingers are the robot too."""
+SELF_FILTER_GROW_PX = 4
+MAP_OBSTACLE = -10
+"""The id the planning world's map boxes go by (fruit go by their track index, 0 and up)."""
+GROUND = -11
+GROUND_BIN = -12
+CLIPPER_REACH_M = 0.06
+"""The clipper cuts the stem of the fruit whose centre is this close to the point between the fingers."""
+
+
+@dataclass
+class FruitTrack:
+    """One fruit as the robot knows it: its latest measurement, where it was last seen."""
+
+    measurement: Measurement
+    gone: bool = False
+
+    @property
+    def centre_m(self) -> np.ndarray:
+        return np.asarray(self.measurement.centre_world_m, dtype=float)
+
+    @property
+    def radius_m(self) -> float:
+        return 0.5 * float(max(self.measurement.dims_m))
+
+
+class SelfFilter:
+    """The robot's model alone on a client of its own, posed from the encoders and drawn from a camera's
+    pose: which pixels of a frame show the robot itself."""
+
+    def __init__(self, robot) -> None:
+        self.robot = robot
+        self.client = p.connect(p.DIRECT)
+        pos, orn = base_link_frame(robot.client, robot.body_id)
+        self.body = load_twin(self.client, robot.spec.urdf_path, pos, orn, merge_fixed_links=False)
+        self.joints = list(range(p.getNumJoints(robot.body_id, physicsClientId=robot.client)))
+        self.renderer = tiny_renderer(self.client)
+
+    def mask(self, frame: Frame, camera: CameraModel) -> np.ndarray:
+        """(H, W) bool: pixels of ``frame`` whose return is the robot's own body."""
+        states = p.getJointStates(self.robot.body_id, self.joints, physicsClientId=self.robot.client)
+        for j, state in zip(self.joints, states, strict=True):
+            p.resetJointState(self.body, j, state[0], physicsClientId=self.client)
+        w, h = SELF_FILTER_SIZE_PX
+        small = CameraModel(w, h, camera.fov_deg, camera.near_m, camera.far_m)
+        drawn = capture(self.client, small, frame.world_from_camera, self.renderer).depth_m
+        rows = np.minimum((np.arange(frame.height_px) * h) // frame.height_px, h - 1)
+        cols = np.minimum((np.arange(frame.width_px) * w) // frame.width_px, w - 1)
+        near = np.where(np.isfinite(drawn), drawn, np.float32(1e6)).astype(np.float32)
+        grow = 2 * max(1, SELF_FILTER_GROW_PX * w // frame.width_px) + 1
+        near = cv2.erode(near, np.ones((grow, grow), np.uint8))  # the nearest robot depth around each pixel
+        robot_depth = near[np.ix_(rows, cols)]
+        return (robot_depth < 1e5) & (frame.depth_m >= robot_depth - SELF_FILTER_MARGIN_M)
+
+    def close(self) -> None:
+        if p.isConnected(physicsClientId=self.client):
+            p.disconnect(physicsClientId=self.client)
+
+
+class SensedWorld:
+    """The robot's world model (see the module docstring), with the seam's methods for the skills."""
+
+    def __init__(self, scenario, robot, priors: tuple[SpeciesPrior, ...], bins, *,
+                 clipper: Callable[[np.ndarray, float], None], colour_tolerance: float,
+                 unknown: str = "free") -> None:
+        if unknown not in ("free", "occupied"):
+            raise ValueError(f"unknown must be 'free' or 'occupied', got {unknown!r}")
+        self.unknown = unknown
+        section = scenario.episode.working_section
+        lo, hi = np.asarray(section.min_m, dtype=float), np.asarray(section.max_m, dtype=float)
+        grid_lo = lo - GRID_MARGIN_M
+        grid_lo[2] = 0.0
+        self.map = OccupancyMap(grid_lo, hi + GRID_MARGIN_M)
+        self.canopy_box = (lo - CANOPY_MARGIN_M, hi + CANOPY_MARGIN_M)
+        self.foliage_pushable = not scenario.orchard.leaves.collide
+        self.leaf_chroma, _ = chromaticity(np.asarray(scenario.orchard.leaves.colour_rgb, dtype=np.float32))
+        self.leaf_tolerance = 0.09
+        self.priors = tuple(priors)
+        self.colour_tolerance = float(colour_tolerance)
+        self.harvest = {s.name: s.detachment.method for s in scenario.species}
+        self.robot = robot
+        self.bins = list(bins)
+        self.fruit: list[FruitTrack] = []
+        self._clipper = clipper
+        self._self_filter = SelfFilter(robot)
+        self._world: SensedPlanningWorld | None = None
+
+    # --- sensing --------------------------------------------------------------------------------------
+
+    def integrate(self, frame: Frame, camera: CameraModel, percepts: list[Percept] | tuple[Percept, ...]) -> None:
+        """Fuse one frame and what perception found in it: the map, and the fruit tracks (new fruit join;
+        a fruit the frame sees past is gone)."""
+        labels = self.pixel_classes(frame)
+        self.map.integrate(frame, labels, ignore=self._self_filter.mask(frame, camera))
+        seen = set()
+        for q in percepts:
+            k = next((i for i, t in enumerate(self.fruit) if not t.gone and same_fruit(t.measurement, q.measurement)),
+                     None)
+            if k is None:
+                self.fruit.append(FruitTrack(q.measurement))
+                seen.add(len(self.fruit) - 1)
+            else:
+                self.fruit[k].measurement = q.measurement
+                seen.add(k)
+        for i, t in enumerate(self.fruit):
+            if not t.gone and i not in seen and sees_past(frame, t.centre_m, t.radius_m) is True:
+                t.gone = True
+
+    def pixel_classes(self, frame: Frame) -> np.ndarray:
+        """(H, W) class per pixel by colour: FRUIT where a species' colour, FOLIAGE where the leaves', else OTHER."""
+        chroma, total = chromaticity(frame.rgb)
+        out = np.full(frame.depth_m.shape, OTHER, dtype=np.uint8)
+        leaf = (np.linalg.norm(chroma - self.leaf_chroma, axis=-1) < self.leaf_tolerance) & (total > 18.0)
+        out[leaf] = FOLIAGE
+        labels, _ = species_labels(frame.rgb, self.priors, self.colour_tolerance)
+        out[labels >= 0] = FRUIT
+        return out
+
+    def picked(self, fruit_id: int | None) -> None:
+        """The robot took this fruit off its stem: its track is closed and its place is free."""
+        if fruit_id is None or not 0 <= fruit_id < len(self.fruit):
+            return
+        t = self.fruit[fruit_id]
+        t.gone = True
+        self.map.clear_ball(t.centre_m, t.radius_m + FRUIT_CARVE_MARGIN_M)
+
+    def blocked(self) -> np.ndarray:
+        """The planner's obstacle voxels (see the module docstring)."""
+        m = self.map
+        occupied = m.occupied()
+        cls = m.majority_class()
+        solid = occupied & (cls != FOLIAGE) if self.foliage_pushable else occupied
+        balls = np.zeros(m.shape, dtype=bool)
+        around = np.zeros(m.shape, dtype=bool)
+        for t in self.fruit:
+            if t.gone:
+                continue
+            for mask, radius in ((balls, t.radius_m + FRUIT_CARVE_MARGIN_M), (around, t.radius_m + UNGROWN_NEAR_FRUIT_M)):
+                idx = m.ball_indices(t.centre_m, radius)
+                if idx is not None:
+                    mask[idx] = True
+        wood = solid & (cls != FRUIT) & ~balls
+        out = ndimage.binary_dilation(wood, structure=np.ones((3, 3, 3), dtype=bool)) & ~around
+        out |= solid
+        if self.unknown == "occupied":
+            out |= m.region(*self.canopy_box) & m.unknown()
+        out &= ~balls
+        return out
+
+    # --- the seam's questions -------------------------------------------------------------------------
+
+    def fruit_id_at(self, centre_m: np.ndarray) -> int | None:
+        """The track whose fruit is at ``centre_m`` (within its radius), else None."""
+        c = np.asarray(centre_m, dtype=float)
+        best, best_d = None, np.inf
+        for i, t in enumerate(self.fruit):
+            d = float(np.linalg.norm(t.centre_m - c))
+            if not t.gone and d < max(t.radius_m, 0.02) and d < best_d:
+                best, best_d = i, d
+        return best
+
+    target_body_at = fruit_id_at
+
+    def fruit_touching_robot(self) -> tuple[int, ...]:
+        """The fruit balls the robot, at its encoders' posture and hand shape, presses into (within the
+        planning clearance): soft contacts the next motion may start from."""
+        from planning.pybullet_checker import CollisionChecker
+
+        checker = CollisionChecker(self.robot.client, self.robot, None, world=self.planning_world())
+        try:
+            contacts = checker.contacts(self.robot.arm_q())
+        finally:
+            checker.close()
+        return tuple(sorted({other for _, other in contacts if isinstance(other, int) and other >= 0}))
+
+    def neighbours_of(self, centre_m: np.ndarray, within_m: float) -> tuple[int, ...]:
+        c = np.asarray(centre_m, dtype=float)
+        return tuple(i for i, t in enumerate(self.fruit) if not t.gone
+                     and 1e-3 < float(np.linalg.norm(t.centre_m - c)) < within_m)
+
+    def obstacles(self) -> None:
+        """Every body of the sensed planning world counts (the map boxes, the ground, the fruit balls)."""
+        return None
+
+    def planning_world(self, clearance_m: float | None = None) -> SensedPlanningWorld:
+        if self._world is None:
+            self._world = SensedPlanningWorld.build(self, DEFAULT_CLEARANCE_M if clearance_m is None else clearance_m)
+        return self._world
+
+    def needs_clip(self, fruit_id: int | None) -> bool:
+        """Whether the species of the fruit (as perceived) is harvested by cutting its stem."""
+        if fruit_id is None or not 0 <= fruit_id < len(self.fruit):
+            return False
+        return self.harvest.get(self.fruit[fruit_id].measurement.species) == "clip"
+
+    def clip_stem(self, fruit_id: int | None) -> None:
+        """The clipper cuts where the hand holds the fruit: at the point between the fingers."""
+        point = self.robot.tcp_pose().position_m
+        if fruit_id is not None and 0 <= fruit_id < len(self.fruit):
+            point = self.fruit[fruit_id].centre_m
+        self._clipper(point, CLIPPER_REACH_M)
+
+    def close(self) -> None:
+        self._self_filter.close()
+        if self._world is not None:
+            self._world.close()
+            self._world = None
+
+
+class SensedPlanningWorld(PlanningWorld):
+    """A planning world (the twin and what it must not touch on a DIRECT client of its own) built from a
+    :class:`SensedWorld`: the flat ground, the ground bins of the layout, the map's blocked voxels as
+    boxes and the perceived fruit as balls. :meth:`refresh` rebuilds it when the map or the fruit changed."""
+
+    @classmethod
+    def build(cls, model: SensedWorld, clearance_m: float) -> SensedPlanningWorld:
+        client = p.connect(p.DIRECT)
+        p.setPhysicsEngineParameter(contactBreakingThreshold=DEFAULT_DISTANCE_RANGE_M, physicsClientId=client)
+        robot = model.robot
+        pos, orn = base_link_frame(robot.client, robot.body_id)
+        twin = load_twin(client, robot.spec.urdf_path, pos, orn)
+        sim_body_of = {}
+        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
+        sim_body_of[cls._static(client, plane, (0.0, 0.0, clearance_m))] = GROUND
+        for b in model.bins:
+            if isinstance(b, Bin):
+                lo, hi = np.asarray(b.aabb.min_m), np.asarray(b.aabb.max_m)
+                box = p.createCollisionShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2 + clearance_m).tolist(),
+                                             physicsClientId=client)
+                sim_body_of[cls._static(client, box, tuple((hi + lo) / 2))] = GROUND_BIN
+        p.setPhysicsEngineParameter(contactBreakingThreshold=BULLET_CONTACT_BREAKING_THRESHOLD_M,
+                                    physicsClientId=client)
+        world = cls(client, robot, twin, clearance_m, sim_body_of, {})
+        world.distance_range_m = DEFAULT_DISTANCE_RANGE_M
+        world.model = model
+        world._built = None
+        world._map_bodies: list[int] = []
+        world._fruit_bodies: dict[int, int] = {}
+        world.refresh()
+        return world
+
+    def refresh(self) -> None:
+        """Rebuild the map boxes and the fruit balls if the map or the fruit tracks changed since."""
+        model = self.model
+        key = (model.map.version, tuple((i, t.gone, tuple(np.round(t.centre_m, 4))) for i, t in enumerate(model.fruit)))
+        if key == self._built:
+            return
+        client = self.client
+        for body in self._map_bodies + list(self._fruit_bodies.values()):
+            p.removeBody(body, physicsClientId=client)
+            self.sim_body_of.pop(body, None)
+        self._map_bodies, self._fruit_bodies = [], {}
+        lo, hi = boxes(model.blocked())
+        v = model.map.settings.voxel_m
+        centres = model.map.min_m + (lo + hi) * (0.5 * v)
+        halves = (hi - lo) * (0.5 * v) + self.clearance_m
+        for group in spatial_groups(centres, np.arange(len(centres)), MAX_COMPOUND_CHILDREN):
+            if len(group) == 0:
+                continue
+            origin = centres[group].mean(axis=0)
+            shape = p.createCollisionShapeArray(
+                shapeTypes=[p.GEOM_BOX] * len(group), halfExtents=halves[group].tolist(),
+                collisionFramePositions=(centres[group] - origin).tolist(), physicsClientId=client)
+            body = self._static(client, shape, origin)
+            self._map_bodies.append(body)
+            self.sim_body_of[body] = MAP_OBSTACLE
+        for i, t in enumerate(model.fruit):
+            if t.gone:
+                continue
+            shape = p.createCollisionShape(p.GEOM_SPHERE, radius=t.radius_m + self.clearance_m, physicsClientId=client)
+            body = self._static(client, shape, t.centre_m)
+            self._fruit_bodies[i] = body
+            self.sim_body_of[body] = i
+        self._built = key
+        self.refreshes += 1
+        log.debug("sensed planning world: %d map boxes in %d bodies, %d fruit", len(lo), len(self._map_bodies),
+                  len(self._fruit_bodies))
