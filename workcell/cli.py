@@ -150,6 +150,11 @@ def build_parser() -> argparse.ArgumentParser:
     def scenario_opt(p: argparse.ArgumentParser) -> None:
         p.add_argument("scenario", metavar="SCENARIO", help="'apple', 'citrus' or a scenario TOML file")
 
+    def world_model_opt(p: argparse.ArgumentParser) -> None:
+        p.add_argument("--world-model", choices=("sensed", "privileged"), default=None,
+                       help="what the robot plans against: its own depth map ('sensed') or the simulator's "
+                            "truth ('privileged', an upper bound); default: the scenario's episode.world_model")
+
     def seed_opt(p: argparse.ArgumentParser, text: str = "seeds the scene and every random choice (default 0)") -> None:
         p.add_argument("--seed", type=seed_int, default=0, help=text)
 
@@ -160,6 +165,7 @@ def build_parser() -> argparse.ArgumentParser:
     json_opt(p)
     p.add_argument("--video", type=output_file, metavar="PATH", help="write an MP4 of the arm at work")
     p.add_argument("--gui", action="store_true", help="open pybullet's GUI (needs a display)")
+    world_model_opt(p)
 
     p = sub.add_parser("bench", help="throughput benchmark over many seeded episodes")
     scenario_opt(p)
@@ -172,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler address (default: a LocalCluster)")
     p.add_argument("--db", type=output_file, metavar="PATH", help="SQLite results database (resumable)")
     p.add_argument("--report", type=output_dir, metavar="DIR", help="write a Markdown report with plots here")
+    world_model_opt(p)
     json_opt(p)
 
     p = sub.add_parser("scene", help="build a scenario's scene and report its ground truth")

@@ -270,11 +270,11 @@ def _load_scenario_cached(scenario: str) -> Any:
     return load_scenario(scenario)
 
 
-def scenario_episode(scenario: str, seed: int) -> dict[str, Any]:
+def scenario_episode(scenario: str, seed: int, world_model: str | None = None) -> dict[str, Any]:
     """One real pick-and-place episode of ``scenario`` (a shipped name or a TOML path) as a document."""
     from workcell.episode import run_episode
 
-    result = run_episode(_load_scenario_cached(scenario), seed)
+    result = run_episode(_load_scenario_cached(scenario), seed, world_model=world_model)
     return result.to_json()
 
 

@@ -9,6 +9,8 @@ with the same arguments runs only the missing seeds. The JSON has the ``run`` fi
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import functools
 import hashlib
 import logging
 import sys
@@ -43,11 +45,11 @@ def scenario_identity(scenario: str) -> DbIdentity:
     return DbIdentity(scenario=name, scenario_digest=digest, workcell_version=__version__)
 
 
-def _validate_scenario(scenario: str) -> None:
+def _validate_scenario(scenario: str):
     """Load the scenario once in the parent, so a bad file is an exit-2 error before any worker starts."""
     from workcell.core.scenario import load_scenario
 
-    load_scenario(scenario)
+    return load_scenario(scenario)
 
 
 def _episodes_per_hour(runs: list[RunStats], this_run: int) -> float | None:
@@ -148,12 +150,15 @@ def run(args: argparse.Namespace) -> int:
     config = RunnerConfig(backend=args.backend, workers=args.workers, scheduler=args.scheduler)
     seeds = seed_schedule(args.seed, args.episodes)
     identity = scenario_identity(args.scenario)
-    _validate_scenario(args.scenario)
+    world_model = args.world_model or _validate_scenario(args.scenario).episode.world_model
+    # the two world models' results are different benchmarks: a database holds one of them
+    identity = dataclasses.replace(identity, scenario=f"{identity.scenario} ({world_model} world model)")
     if args.report and Path(args.report).exists() and not Path(args.report).is_dir():
         raise InputError("--report", None, f"{args.report} exists and is not a directory")
     db_path = args.db if args.db else ":memory:"
     with open_results_db(db_path, identity) as db:
-        document = bench(args.scenario, seeds, config, db, show_progress=progress_enabled())
+        document = bench(args.scenario, seeds, config, db, show_progress=progress_enabled(),
+                         episode_fn=functools.partial(scenario_episode, world_model=world_model))
     write_json(args.json, document)
     if args.report:
         from workcell.bench.report import write_report

@@ -34,7 +34,7 @@ def run(args) -> int:
         bar = _FruitBar(f"{scenario.name} seed {seed}")
         try:
             result = run_episode(scenario, seed, video_path=args.video if k == 0 else None, gui=gui,
-                                 chooser=chooser, progress=bar.update)
+                                 chooser=chooser, progress=bar.update, world_model=args.world_model)
         finally:
             bar.close()
         episodes.append(result.to_json())

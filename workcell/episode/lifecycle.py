@@ -93,11 +93,14 @@ class EpisodeResult:
     false_positives: int = 0
     tcp_tracking_error_m_max: float | None = None
     events: list[dict[str, Any]] = field(default_factory=list)
+    world_model: str = "privileged"
+    """What the robot planned against: "sensed" (its own map) or "privileged" (the truth, an upper bound)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
             "scenario": self.scenario,
             "seed": self.seed,
+            "world_model": self.world_model,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             "renderer": self.renderer,
@@ -468,6 +471,7 @@ class Episode:
             wall_time_s=time.perf_counter() - self.wall_t0, fruits=fruits, stage_wall_time_s=dict(self.clock.seconds),
             renderer=self.renderer.name, false_positives=self.referee.false_positives,
             tcp_tracking_error_m_max=max(errors) if errors else None, events=self.referee.events,
+            world_model=self.world_model_name,
         )
 
 

@@ -163,7 +163,7 @@ class SensedWorld:
         """Fuse one frame and what perception found in it: the map, and the fruit tracks (new fruit join;
         a fruit the frame sees past is gone)."""
         labels = self.pixel_classes(frame)
-        self.map.integrate(frame, labels, ignore=self._self_filter.mask(frame, camera))
+        self.map.integrate(frame, labels, ignore=self.robot_pixels(frame, camera))
         seen = set()
         for q in percepts:
             k = next((i for i, t in enumerate(self.fruit) if not t.gone and same_fruit(t.measurement, q.measurement)),
@@ -177,6 +177,10 @@ class SensedWorld:
         for i, t in enumerate(self.fruit):
             if not t.gone and i not in seen and sees_past(frame, t.centre_m, t.radius_m) is True:
                 t.gone = True
+
+    def robot_pixels(self, frame: Frame, camera: CameraModel) -> np.ndarray:
+        """(H, W) bool: the pixels of ``frame`` that show the robot itself (:class:`SelfFilter`)."""
+        return self._self_filter.mask(frame, camera)
 
     def pixel_classes(self, frame: Frame) -> np.ndarray:
         """(H, W) class per pixel by colour: FRUIT where a species' colour, FOLIAGE where the leaves', else OTHER."""

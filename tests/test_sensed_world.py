@@ -1,0 +1,94 @@
+"""The sensed world model (workcell/skills/sensed_world.py) on real scenes: the robot cut out of its own
+frames, the map against the true wood, and a whole episode planned against the map."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pybullet as p
+import pytest
+
+from perception.camera import back_project, transform
+from perception.capture import capture
+from tests.helpers.cli import REPO, run_cli
+from workcell.episode.lifecycle import Episode
+
+SMALL = REPO / "tests" / "data" / "apple_small.toml"
+
+
+@pytest.fixture(scope="module")
+def sensed_episode():
+    episode = Episode(str(SMALL), 3, world_model="sensed")
+    episode.reset()
+    yield episode
+    episode.close()
+
+
+def _robot_boxes(episode, grow_m: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    robot = episode.robot
+    n = p.getNumJoints(robot.body_id, physicsClientId=episode.client)
+    out = []
+    for link in range(-1, n):
+        lo, hi = p.getAABB(robot.body_id, link, physicsClientId=episode.client)
+        out.append((np.asarray(lo) - grow_m, np.asarray(hi) + grow_m))
+    return out
+
+
+def _inside_any(points: np.ndarray, boxes) -> np.ndarray:
+    inside = np.zeros(len(points), dtype=bool)
+    for lo, hi in boxes:
+        inside |= np.all((points >= lo) & (points <= hi), axis=1)
+    return inside
+
+
+@pytest.mark.slow
+def test_the_wrist_camera_sees_its_fingers_and_the_self_filter_takes_them_out(sensed_episode):
+    episode = sensed_episode
+    pose = episode.robot.world_from_link(episode.robot.spec.wrist_camera_link)
+    frame = capture(episode.client, episode.wrist_camera, pose, episode.renderer)
+    mask = episode.world_model.robot_pixels(frame, episode.wrist_camera)
+    rows, cols = np.nonzero(np.isfinite(frame.depth_m))
+    points = transform(frame.world_from_camera, back_project(frame.depth_m, frame.intrinsic_cv, rows, cols))
+    on_robot = _inside_any(points, _robot_boxes(episode, -0.005))  # surely the robot: inside a link's box
+    assert on_robot.sum() > 200  # the trip: the fingers are in view, a map without the filter gets them
+    assert mask[rows, cols][on_robot].mean() > 0.97
+    off_robot = ~_inside_any(points, _robot_boxes(episode, 0.05))
+    # the world stays in the map but for the band round the robot's outline the filter gives up
+    assert mask[rows, cols][off_robot].mean() < 0.06
+
+
+@pytest.mark.slow
+def test_the_map_holds_no_robot_and_its_hard_voxels_are_wood(sensed_episode):
+    """After the first survey: no occupied voxel inside the robot's links, and the voxels it calls
+    neither foliage nor fruit lie on the true wood (the referee's geometry, read by the test)."""
+    from perception.occupancy import OTHER
+
+    model = sensed_episode.world_model
+    occupied = model.map.occupied()
+    centres = model.map.centres_m(np.nonzero(occupied))
+    candidates = centres[_inside_any(centres, _robot_boxes(sensed_episode, 0.0))]
+    client, robot = sensed_episode.client, sensed_episode.robot.body_id
+    ball = p.createCollisionShape(p.GEOM_SPHERE, radius=0.005, physicsClientId=client)
+    in_robot = [c for c in candidates if p.getClosestPoints(robot, -1, 0.0, collisionShapeB=ball,
+                                                            collisionShapePositionB=c.tolist(), physicsClientId=client)]
+    assert len(candidates) > 0 and not in_robot
+    hard = model.map.centres_m(np.nonzero(occupied & (model.map.majority_class() == OTHER)))
+    assert len(hard) > 20
+    a, b, r = (np.concatenate(parts) for parts in zip(*(t.geometry.arrays() for t in sensed_episode.scene.trees),
+                                                       strict=True))
+    d = b - a
+    t = np.clip(np.einsum("pnk,nk->pn", hard[:, None, :] - a[None], d) / np.maximum((d * d).sum(1), 1e-12), 0, 1)
+    gap = (np.linalg.norm(hard[:, None, :] - (a[None] + t[..., None] * d[None]), axis=-1) - r[None]).min(axis=1)
+    assert np.mean(gap < model.map.settings.voxel_m) > 0.95
+
+
+@pytest.mark.slow
+def test_a_sensed_episode_picks_and_says_which_world_it_planned_in(tmp_path):
+    out = tmp_path / "sensed.json"
+    proc = run_cli("run", str(SMALL), "--seed", "1", "--world-model", "sensed", "--json", str(out), timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    (episode,) = json.loads(out.read_text())["episodes"]
+    assert episode["world_model"] == "sensed"
+    picked = [f for f in episode["fruits"] if f["outcome"] == "picked"]
+    assert len(picked) >= 3, [(f["id"], f["outcome"], f["failures"]) for f in episode["fruits"]]
