@@ -95,6 +95,8 @@ class EpisodeResult:
     events: list[dict[str, Any]] = field(default_factory=list)
     world_model: str = "privileged"
     """What the robot planned against: "sensed" (its own map) or "privileged" (the truth, an upper bound)."""
+    collisions: list[dict[str, Any]] = field(default_factory=list)
+    """The referee's record of every collision of the robot with the world (workcell/referee/collisions.py)."""
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -109,6 +111,7 @@ class EpisodeResult:
             "tcp_tracking_error_m_max": self.tcp_tracking_error_m_max,
             "fruits": [f.to_json() for f in self.fruits],
             "events": self.events,
+            "collisions": self.collisions,
         }
 
 
@@ -161,7 +164,7 @@ class Episode:
                            self.clock, world=self.planning_world)
         self.skills = SkillContext(self.robot, self.sim, self.mover, self.clock, self.scenario, self.priors,
                                    self.world_model, self.scene.bin_for_grade)
-        self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices)
+        self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices, stage_now=self._stage_now)
         self.worklist = WorkList(self.scenario.episode.working_section,
                                  swept=not self.scenario.episode.wrist_sweep)  # the wrist sweep, once an episode
         self.current: Target | None = None
@@ -391,6 +394,17 @@ class Episode:
             return True
         return sees_past(self._last_wrist_frame, target.centre_m, target.measurement.diameter_m / 2) is not True
 
+    _STAGE_AFTER = {None: Stage.REACH, Stage.REACH: Stage.GRASP, Stage.GRASP: Stage.DETACH, Stage.DETACH: Stage.PLACE,
+                    Stage.PLACE: Stage.DONE, Stage.DONE: Stage.DONE}
+
+    def _stage_now(self) -> str:
+        """The current pick's stage (the one after the last it marked), "travel" between picks."""
+        target = self.current
+        if target is None:
+            return "travel"
+        marked = list(target.record.stage_sim_time_s)
+        return str(self._STAGE_AFTER[marked[-1] if marked else None])
+
     def _finish_current(self, outcome: Outcome | None = None) -> None:
         """Close the books on the current target: its loads and cycle time, and its outcome (or, for a
         fruit still falling into its bin, once it has landed: see :meth:`land`)."""
@@ -471,7 +485,7 @@ class Episode:
             wall_time_s=time.perf_counter() - self.wall_t0, fruits=fruits, stage_wall_time_s=dict(self.clock.seconds),
             renderer=self.renderer.name, false_positives=self.referee.false_positives,
             tcp_tracking_error_m_max=max(errors) if errors else None, events=self.referee.events,
-            world_model=self.world_model_name,
+            world_model=self.world_model_name, collisions=self.referee.collisions.to_json(),
         )
 
 

@@ -34,6 +34,10 @@ def hertz_mean_pressure_pa(force_n: float, fruit_radius_m: float, e_star_pa: flo
     return force_n / (math.pi * a_m * a_m)
 
 
+HARD_COLLISION_N = 20.0
+"""A collision with wood harder than this counts in ``wood_collisions_over_20n_per_100_picks``."""
+
+
 def _median(values: Sequence[float]) -> float | None:
     return statistics.median(values) if values else None
 
@@ -49,6 +53,8 @@ def summarize(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     cycle = [f["cycle_time_s"] for f in fruits if f["outcome"] == Outcome.PICKED and f["cycle_time_s"] is not None]
     wall_pick = [f["wall_time_s"] for f in fruits
                  if f["outcome"] == Outcome.PICKED and f.get("wall_time_s") is not None]
+    collisions = [c for e in episodes for c in e.get("collisions", ())]
+    hard_wood = sum(1 for c in collisions if c["kind"] == "wood" and c["peak_force_n"] > HARD_COLLISION_N)
     sim_s = sum(e["sim_time_s"] for e in episodes)
     wall_s = sum(e["wall_time_s"] for e in episodes)
     return {
@@ -62,6 +68,10 @@ def summarize(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "damage_rate": counts[Outcome.DAMAGED] / len(fruits) if fruits else 0.0,
         "unreachable_rate": counts[Outcome.UNREACHABLE] / len(fruits) if fruits else 0.0,
         "outcomes": counts,
+        "collisions": {kind: sum(1 for c in collisions if c["kind"] == kind)
+                       for kind in ("wood", "fruit", "ground", "bin", "leaves")},
+        "collisions_per_100_picks": 100.0 * len(collisions) / picked if picked else None,
+        "wood_collisions_over_20n_per_100_picks": 100.0 * hard_wood / picked if picked else None,
         "cycle_time_s_median": _median(cycle),
         "wall_time_s_per_pick_median": _median(wall_pick),
         "sim_time_s": sim_s,

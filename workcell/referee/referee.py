@@ -12,6 +12,7 @@ takes only the records, whose verdict fields (outcome, bin landed, loads) the re
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,6 +22,7 @@ from perception.pipeline import Percept
 from workcell.core.outcomes import Outcome
 from workcell.core.records import MATCH_RADIUS_M, FruitRecord, Target
 from workcell.core.scenario import Scenario
+from workcell.referee.collisions import CollisionLog
 from workcell.referee.contact_monitor import ContactMonitor
 from workcell.world.fruit import Fruit
 from workcell.world.scene import Scene
@@ -39,8 +41,10 @@ class _Case:
 class Referee:
     """Scores one episode from the scene's truth (see the module docstring)."""
 
-    def __init__(self, scene: Scene, scenario: Scenario, hand_links: frozenset[int]) -> None:
-        """``hand_links``: the robot links whose contacts with the fruit count for damage (the hand's)."""
+    def __init__(self, scene: Scene, scenario: Scenario, hand_links: frozenset[int],
+                 stage_now: Callable[[], str] = lambda: "travel") -> None:
+        """``hand_links``: the robot links whose contacts with the fruit count for damage (the hand's).
+        ``stage_now``: the pick's current stage, to label collisions with."""
         self.scene = scene
         self.scenario = scenario
         self.hand_links = hand_links
@@ -48,6 +52,8 @@ class Referee:
         self.false_positives = 0
         self.events: list[dict[str, Any]] = []
         self._cases: dict[int, _Case] = {}
+        self.collisions = CollisionLog(scene, stage_now)
+        scene.sim.add_hook(self.collisions)
 
     # --- a target's books -----------------------------------------------------------------------
 
@@ -64,6 +70,7 @@ class Referee:
                                      fruit.true_diameter_m / 2, links=self.hand_links)
             self.scene.sim.add_hook(monitor)
         self._cases[index] = _Case(fruit, monitor, earlier)
+        self.collisions.ignored_body = None if fruit is None else fruit.body_id
         return record
 
     def fruit_of(self, target: Target) -> Fruit | None:
@@ -73,6 +80,7 @@ class Referee:
     def stop_watching(self, target: Target) -> None:
         """The pick is over: the contact monitor stops, its peak load goes into the record."""
         monitor = self._cases[target.index].monitor
+        self.collisions.ignored_body = None
         if monitor is not None:
             self.scene.sim.remove_hook(monitor)
             target.record.max_contact_force_n = monitor.max_force_n
