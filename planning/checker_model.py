@@ -46,7 +46,7 @@ MASK_ATTACHED = GROUP_OBSTACLE
 
 
 class PlanningWorldLike(Protocol):
-    """What :class:`CollisionChecker` needs of a separate planning world (``workcell.skills.planning_world``)."""
+    """What :class:`CollisionChecker` needs of a separate planning world (``workcell.world.planning_world``)."""
 
     client: int
     twin_id: int

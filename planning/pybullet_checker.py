@@ -15,7 +15,7 @@ The real robot and every other body are never touched, so the world is left exac
 the twin is parked again after each check (or at the end of a :meth:`session`), and removed by
 :meth:`close`. Never step physics while a session is open.
 
-A separate planning world (``world=``, built by ``workcell.skills.planning_world.PlanningWorld``) is the fast
+A separate planning world (``world=``, built by ``workcell.world.planning_world.PlanningWorld``) is the fast
 way: a second DIRECT client with static, inflated copies of the obstacles and the twin standing on the
 robot's base for good. A check there skips the simulated world's fruit-on-stem pairs, and the inflation
 is a real clearance (Bullet reports penetrations only, so ``margin_m`` in the simulated world does

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from perception.types import ApproachClearance
-from workcell.skills.grasp_poses import approach_poses
+from workcell.robot.grasp_poses import approach_poses
 from workcell.skills.mover import APPROACH_ROLLS_RAD, candidate_approaches
 
 

@@ -17,7 +17,7 @@ from planning.checker_model import MAX_MOTION_STEP_M, TargetAllowance
 from workcell.core.scenario import load_scenario
 from workcell.core.sim import connect
 from workcell.robot.arm import disabled_collision_pairs
-from workcell.skills.planning_world import PARKED_FRUIT_M, PlanningWorld
+from workcell.world.planning_world import PARKED_FRUIT_M, PlanningWorld
 from workcell.world.scene import build
 
 
@@ -99,7 +99,7 @@ def test_at_least_as_strict_as_the_simulated_world(apple):
 def test_the_cheap_contact_range_gives_the_same_verdicts(apple):
     """Checks run at Bullet's own contact range (cheap); a wide range (0.1 m, twice the cost) judges the
     same states the same way, since only penetrations count."""
-    from workcell.skills.planning_world import BULLET_CONTACT_BREAKING_THRESHOLD_M, DEFAULT_DISTANCE_RANGE_M
+    from workcell.world.planning_world import BULLET_CONTACT_BREAKING_THRESHOLD_M, DEFAULT_DISTANCE_RANGE_M
 
     assert DEFAULT_DISTANCE_RANGE_M == BULLET_CONTACT_BREAKING_THRESHOLD_M
     client, scene, pairs, obstacles = apple
@@ -398,7 +398,7 @@ def test_a_planning_world_leaves_the_simulations_contacts_alone():
     from workcell.core.scenario import load_scenario
     from workcell.core.sim import connect
     from workcell.lab.grasp_lab import GraspRequest, grasp_trial
-    from workcell.skills.planning_world import PlanningWorld
+    from workcell.world.planning_world import PlanningWorld
     from workcell.world.scene import build
 
     request = GraspRequest(4, "sphere", (0.075,), mass_kg=0.2, pull_n=0.0)

@@ -53,3 +53,31 @@ def test_holding_still_at_the_ready_pose_collides_with_nothing():
     with Episode(str(SMALL), 2) as episode:
         episode.skills.settle(1.0)
         assert episode.result().collisions == []
+
+
+@pytest.mark.slow
+def test_the_referees_reachability_does_not_depend_on_perception(monkeypatch):
+    """A robot whose free-space setting blocks every direction (a 1 m hand) calls every fruit unreachable;
+    the referee's verdict, from the exact geometry, is the same as with the shipped setting, and the
+    fruit it can reach are scored missed, not unreachable."""
+    import dataclasses
+
+    import workcell.episode.lifecycle as lifecycle
+    from workcell.episode.lifecycle import run_episode
+
+    shipped = run_episode(str(SMALL), 1)
+    settings = lifecycle.perception_settings
+
+    def blind(scenario, close_up=False):
+        s = settings(scenario, close_up)
+        fs = dataclasses.replace(s.measure.free_space, hand_radius_m=1.0)
+        return dataclasses.replace(s, measure=dataclasses.replace(s.measure, free_space=fs))
+
+    monkeypatch.setattr(lifecycle, "perception_settings", blind)
+    pessimist = run_episode(str(SMALL), 1)
+    verdicts = {f.id: f.referee_reachable for f in shipped.fruits}
+    assert {f.id: f.referee_reachable for f in pessimist.fruits} == verdicts
+    assert any(verdicts.values())
+    for f in pessimist.fruits:
+        assert f.outcome != "picked"
+        assert (f.outcome == "unreachable") == (not f.referee_reachable), (f.id, f.outcome, f.failures)

@@ -87,7 +87,6 @@ TRUTH_READERS = (
     "workcell/lab/",                # labs on known objects
     "workcell/commands/scene.py",   # `workcell scene` prints the truth
     "workcell/skills/privileged.py",       # the labelled privileged seam (the robot given the truth world)
-    "workcell/skills/planning_world.py",   # the planner's privileged truth world (to be replaced, issue 18)
 )
 """The only places in ``workcell/`` that may read the scene's truth (prefixes of repository paths)."""
 

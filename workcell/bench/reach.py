@@ -39,7 +39,7 @@ log = logging.getLogger(__name__)
 STANDOFF_M = (0.08, 0.10)
 """Pre-grasp distance from the fruit's surface along the approach axis."""
 CLEARANCE_M = 0.01
-"""The planning world's obstacle inflation (``workcell.skills.planning_world``): planned states keep 1 cm."""
+"""The planning world's obstacle inflation (``workcell.world.planning_world``): planned states keep 1 cm."""
 WINDOW_RAD = math.pi
 """Multi-turn wrist joints are sampled within a half turn beyond start and goal."""
 VERIFY_STEP_M = 0.005
@@ -178,7 +178,7 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
     from workcell.core.scenario import load_scenario
     from workcell.core.sim import connect
     from workcell.robot.arm import disabled_collision_pairs
-    from workcell.skills.planning_world import PlanningWorld
+    from workcell.world.planning_world import PlanningWorld
     from workcell.world.scene import build
 
     if max_goals is None:

@@ -55,6 +55,9 @@ class FruitRecord:
     weigh), place (transport, release, landing)."""
     failures: list[str] = field(default_factory=list)
     reason: str | None = None
+    referee_reachable: bool | None = None
+    """The referee's verdict from the exact geometry (workcell/referee/reachability.py): could a pre-grasp
+    pose with a collision-free straight approach be reached? True for every fruit the hand got to."""
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -72,7 +75,7 @@ class Target:
     t0_sim: float = 0.0
     t0_wall: float = 0.0
     approach: Any = None
-    """The :class:`~workcell.skills.grasp_poses.ApproachPoses` the arm reached the pre-grasp pose by (set by :func:`workcell.skills.reach.to_pre_grasp`)."""
+    """The :class:`~workcell.robot.grasp_poses.ApproachPoses` the arm reached the pre-grasp pose by (set by :func:`workcell.skills.reach.to_pre_grasp`)."""
     ranking: Ranking | None = None
     wrist_rgb: np.ndarray | None = None
     attempted: bool = False

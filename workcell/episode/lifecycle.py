@@ -37,9 +37,9 @@ from workcell.core.sim import close_client, connect, open_renderer
 from workcell.episode.worklist import WorkList
 from workcell.referee.metrics import summarize
 from workcell.referee.referee import Referee
+from workcell.robot.grasp_poses import TcpPose
 from workcell.skills.context import SkillContext
 from workcell.skills.grasp import grasp_and_place
-from workcell.skills.grasp_poses import TcpPose
 from workcell.skills.mover import Mover, StageClock, candidate_approaches
 from workcell.skills.privileged import PrivilegedAccess
 from workcell.skills.reach import TRAVEL_CONFIGURATION, back_to_pre_grasp, clear_start, to_pre_grasp, to_view
@@ -164,7 +164,8 @@ class Episode:
                            self.clock, world=self.planning_world)
         self.skills = SkillContext(self.robot, self.sim, self.mover, self.clock, self.scenario, self.priors,
                                    self.world_model, self.scene.bin_for_grade)
-        self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices, stage_now=self._stage_now)
+        self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices, stage_now=self._stage_now,
+                               rng=self.rng.spawn(1)[0])
         self.worklist = WorkList(self.scenario.episode.working_section,
                                  swept=not self.scenario.episode.wrist_sweep)  # the wrist sweep, once an episode
         self.current: Target | None = None

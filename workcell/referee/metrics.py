@@ -50,6 +50,7 @@ def summarize(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
     picked = counts[Outcome.PICKED]
     right_bin = sum(1 for f in fruits if f["outcome"] == Outcome.PICKED and f["grade_assigned"] == f["grade_true"])
     reachable = len(fruits) - counts[Outcome.UNREACHABLE]
+    referee_reachable = sum(1 for f in fruits if f.get("referee_reachable", True) is not False)
     cycle = [f["cycle_time_s"] for f in fruits if f["outcome"] == Outcome.PICKED and f["cycle_time_s"] is not None]
     wall_pick = [f["wall_time_s"] for f in fruits
                  if f["outcome"] == Outcome.PICKED and f.get("wall_time_s") is not None]
@@ -67,6 +68,10 @@ def summarize(episodes: Iterable[Mapping[str, Any]]) -> dict[str, Any]:
         "right_bin_rate_reachable": right_bin / reachable if reachable else 0.0,
         "damage_rate": counts[Outcome.DAMAGED] / len(fruits) if fruits else 0.0,
         "unreachable_rate": counts[Outcome.UNREACHABLE] / len(fruits) if fruits else 0.0,
+        "referee_reachable": referee_reachable,
+        "right_bin_rate_referee_reachable": right_bin / referee_reachable if referee_reachable else None,
+        "right_bin_rate_all": right_bin / len(fruits) if fruits else None,
+        "referee_unreachable_rate": 1.0 - referee_reachable / len(fruits) if fruits else None,
         "outcomes": counts,
         "collisions": {kind: sum(1 for c in collisions if c["kind"] == kind)
                        for kind in ("wood", "fruit", "ground", "bin", "leaves")},

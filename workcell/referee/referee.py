@@ -38,13 +38,20 @@ class _Case:
     """Set when this fruit was handled before (e.g. dropped onto a branch and seen again)."""
 
 
+REACHABILITY_CLEARANCE_M = 0.005
+"""The referee's verdict keeps the robot this far from wood, fruit, ground and bins (the robot's planning
+clearance: a path closer than that is not one a careful robot would take)."""
+
+
 class Referee:
     """Scores one episode from the scene's truth (see the module docstring)."""
 
     def __init__(self, scene: Scene, scenario: Scenario, hand_links: frozenset[int],
-                 stage_now: Callable[[], str] = lambda: "travel") -> None:
+                 stage_now: Callable[[], str] = lambda: "travel", rng: np.random.Generator | None = None) -> None:
         """``hand_links``: the robot links whose contacts with the fruit count for damage (the hand's).
-        ``stage_now``: the pick's current stage, to label collisions with."""
+        ``stage_now``: the pick's current stage, to label collisions with. ``rng``: the referee's own
+        generator (IK restarts of the reachability verdict), spawned from the episode's."""
+        self.rng = rng if rng is not None else np.random.default_rng(0)
         self.scene = scene
         self.scenario = scenario
         self.hand_links = hand_links
@@ -137,7 +144,35 @@ class Referee:
                 elif not section.contains(f.position_m()):
                     continue
             fruits.append(rec)
+        self._judge_reachability(fruits)
         return fruits
+
+    def _judge_reachability(self, records: list[FruitRecord]) -> None:
+        """Each record's ``referee_reachable``; a fruit the robot called unreachable that the referee can
+        reach is missed (the robot's reason stays in its failures)."""
+        from workcell.referee.reachability import reachable
+        from workcell.world.planning_world import PlanningWorld
+
+        by_id = {f.id: f for f in self.scene.fruits}
+        todo = [r for r in records if r.referee_reachable is None]
+        touched = (Outcome.PICKED, Outcome.DAMAGED, Outcome.DROPPED)
+        world = None
+        try:
+            for rec in todo:
+                fruit = by_id.get(rec.id)
+                if rec.outcome in touched or fruit is None or not fruit.attached:
+                    rec.referee_reachable = True  # the hand got to it (or knocked it off on the way to another)
+                    continue
+                if world is None:
+                    world = PlanningWorld.from_scene(self.scene, clearance_m=REACHABILITY_CLEARANCE_M)
+                with world.active():
+                    rec.referee_reachable = reachable(world, self.scene.robot, fruit, self.scene.fruits, self.rng)
+                if rec.outcome == Outcome.UNREACHABLE and rec.referee_reachable:
+                    rec.outcome = Outcome.MISSED
+                    rec.failures.append("referee: reachable with the exact geometry")
+        finally:
+            if world is not None:
+                world.close()
 
     # --- truth ----------------------------------------------------------------------------------
 

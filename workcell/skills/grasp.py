@@ -17,8 +17,8 @@ from planning.verify import recheck_path
 from workcell.core.outcomes import Stage
 from workcell.core.records import AttemptResult, Target
 from workcell.robot.configurations import release_configuration
+from workcell.robot.grasp_poses import TcpPose, drop_pose, grasp_pose
 from workcell.skills.context import TOUCH_N, SkillContext
-from workcell.skills.grasp_poses import TcpPose, drop_pose, grasp_pose
 from workcell.skills.mover import (
     APPROACH_SPEED_SCALE,
     DETACH_SPEED_SCALE,

@@ -29,7 +29,7 @@ from planning.ur_ik import nearest_equivalent, ur_ik
 from urdf.model import TCP_OFFSET_M, UR5E_DH, base_link_from_arm_base
 from workcell.core.sim import Simulation
 from workcell.robot.arm import Robot, disabled_collision_pairs
-from workcell.skills.grasp_poses import ApproachPoses, TcpPose, approach_poses
+from workcell.robot.grasp_poses import ApproachPoses, TcpPose, approach_poses
 from workcell.skills.motion import TrackResult, follow
 
 log = logging.getLogger(__name__)
@@ -120,7 +120,7 @@ class Mover:
 
     def __init__(self, robot: Robot, sim: Simulation, obstacle_ids: Callable[[], tuple[int, ...]],
                  planner_config, rng: np.random.Generator, clock: StageClock, world=None) -> None:
-        """``world``: a :class:`workcell.skills.planning_world.PlanningWorld` to check collisions in (static,
+        """``world``: a :class:`workcell.world.planning_world.PlanningWorld` to check collisions in (static,
         inflated copies of the obstacles on their own client); None checks in the simulated world."""
         self.robot = robot
         self.world = world

@@ -22,7 +22,7 @@ import pybullet as p
 from workcell.core.records import MATCH_RADIUS_M
 
 if TYPE_CHECKING:
-    from workcell.skills.planning_world import PlanningWorld
+    from workcell.world.planning_world import PlanningWorld
     from workcell.world.scene import Scene
 
 
@@ -73,7 +73,7 @@ class PrivilegedAccess:
     def planning_world(self, clearance_m: float) -> PlanningWorld:
         """Idealisation: the planning world is a copy of the simulated obstacles (inflated by
         ``clearance_m``), not built from depth. Stands for: the planning scene an occupancy map fills."""
-        from workcell.skills.planning_world import PlanningWorld
+        from workcell.world.planning_world import PlanningWorld
 
         return PlanningWorld.from_scene(self._scene, clearance_m=clearance_m)
 

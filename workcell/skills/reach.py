@@ -17,8 +17,8 @@ from planning.goal_set import lift_offsets_m
 from planning.pybullet_checker import CollisionChecker
 from workcell.core.outcomes import Stage
 from workcell.core.records import AttemptResult, Target
+from workcell.robot.grasp_poses import ApproachPoses, TcpPose, grasp_pose
 from workcell.skills.context import SkillContext
-from workcell.skills.grasp_poses import ApproachPoses, TcpPose, grasp_pose
 from workcell.skills.mover import MoveResult
 
 log = logging.getLogger(__name__)

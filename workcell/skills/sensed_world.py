@@ -46,14 +46,14 @@ from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, boxes
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
 from planning.pybullet_checker import base_link_frame, load_twin
-from workcell.skills.planning_world import (
+from workcell.world.bins import Bin
+from workcell.world.orchard import MAX_COMPOUND_CHILDREN, spatial_groups
+from workcell.world.planning_world import (
     BULLET_CONTACT_BREAKING_THRESHOLD_M,
     DEFAULT_CLEARANCE_M,
     DEFAULT_DISTANCE_RANGE_M,
     PlanningWorld,
 )
-from workcell.world.bins import Bin
-from workcell.world.orchard import MAX_COMPOUND_CHILDREN, spatial_groups
 
 log = logging.getLogger(__name__)
 
