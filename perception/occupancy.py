@@ -136,6 +136,17 @@ class OccupancyMap:
         self.hits[(slice(None), *idx)] = 0
         self.version += 1
 
+    def mark_occupied_ball(self, centre_m, radius_m: float) -> None:
+        """Mark the voxels within ``radius_m`` of ``centre_m`` occupied, as hard as hits can make them:
+        something the robot felt there (a contact) and no camera saw."""
+        idx = self.ball_indices(centre_m, radius_m)
+        if idx is None:
+            return
+        self.log_odds[idx] = self.settings.clamp_max
+        self.observed[idx] = True
+        self.hits[(OTHER, *idx)] = np.maximum(self.hits[(OTHER, *idx)], 1)
+        self.version += 1
+
     # --- reading it -----------------------------------------------------------------------------------
 
     def occupied(self) -> np.ndarray:

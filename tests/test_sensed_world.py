@@ -92,3 +92,37 @@ def test_a_sensed_episode_picks_and_says_which_world_it_planned_in(tmp_path):
     assert episode["world_model"] == "sensed"
     picked = [f for f in episode["fruits"] if f["outcome"] == "picked"]
     assert len(picked) >= 3, [(f["id"], f["outcome"], f["failures"]) for f in episode["fruits"]]
+
+
+@pytest.mark.slow
+def test_wood_no_camera_saw_is_hit_felt_marked_and_recorded():
+    """A branch put across the arm's way after the survey: the map does not hold it, the planner plans
+    through it, the wrist feels it, the arm stops and backs off, the map holds it now, and the referee
+    records a wood collision."""
+    from workcell.robot.grasp_poses import TcpPose
+
+    with Episode(str(SMALL), 3, world_model="sensed") as episode:
+        mover = episode.mover
+        start = episode.robot.tcp_pose()
+        goal_position = start.position_m + np.array([0.35, 0.0, 0.0])
+        middle = 0.5 * (start.position_m + goal_position) + np.array([0.04, 0.0, 0.0])
+        branch = episode.scene.add_hidden_branch(middle + [0.0, -0.3, 0.0], middle + [0.0, 0.3, 0.0], 0.02)
+        model = episode.world_model
+        assert model.map.state_at(middle[None]).tolist() != [2]  # no camera saw it
+        checker = mover.checker()
+        try:
+            goal = mover.ik(checker, TcpPose(goal_position, np.asarray(start.quaternion_xyzw)), [mover.current_q()])
+            assert goal.ok, goal.reason
+            move = mover.plan_to(checker, goal.q)
+        finally:
+            checker.close()
+        assert not move.ok and move.contact, move.reason
+        episode.skills.settle(0.2)
+        touching = [c for c in p.getContactPoints(episode.robot.body_id, branch, physicsClientId=episode.client)
+                    if c[8] < 0.0]
+        assert not touching  # backed off: nothing presses on the branch any more
+        assert model.map.state_at(model.map.centres_m(model.map.ball_indices(middle, 0.06))).max() == 2
+        result = episode.result()
+    hits = [c for c in result.collisions if c["kind"] == "wood" and c["body"] == "hidden branch"]
+    assert hits and hits[0]["peak_force_n"] > 15.0, result.collisions
+    assert branch is not None

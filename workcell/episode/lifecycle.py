@@ -162,6 +162,8 @@ class Episode:
         self.planning_world = self.world_model.planning_world(PLANNING_CLEARANCE_M)
         self.mover = Mover(self.robot, self.sim, self.world_model.obstacles, self.scenario.planner, self.rng,
                            self.clock, world=self.planning_world)
+        if isinstance(self.world_model, SensedWorld):
+            self.mover.on_contact = self.world_model.mark_contact
         self.skills = SkillContext(self.robot, self.sim, self.mover, self.clock, self.scenario, self.priors,
                                    self.world_model, self.scene.bin_for_grade)
         self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices, stage_now=self._stage_now,

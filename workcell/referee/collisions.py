@@ -70,6 +70,8 @@ class CollisionLog:
         force: dict[int, float] = {}
         for pt in p.getContactPoints(bodyA=robot, physicsClientId=self.scene.client):
             other = pt[2]
+            if other in self.scene.hidden_wood_ids and other not in self._kind:
+                self._kind[other] = ("wood", "hidden branch")
             if pt[8] < 0.0 and other != robot and other != self.ignored_body and other in self._kind:
                 if other in self._fruit and not self._fruit[other].attached:
                     continue  # a fruit in the rack's bins or on the ground is no neighbour on its stem

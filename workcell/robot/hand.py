@@ -325,6 +325,18 @@ class Hand:
                 out[where[0]][where[1]] += point[9]
         return out
 
+    def pressed_link_position_m(self) -> np.ndarray | None:
+        """Tactile: the world position (from the encoders) of the hand link whose pad feels the largest
+        force from outside the robot now, None when none feels any."""
+        force: dict[int, float] = {}
+        for pt in p.getContactPoints(bodyA=self.body_id, physicsClientId=self.client):
+            if pt[8] < 0.0 and pt[2] != self.body_id and pt[3] in self.link_indices:
+                force[pt[3]] = force.get(pt[3], 0.0) + pt[9]
+        if not force:
+            return None
+        link = max(force, key=force.get)
+        return np.asarray(p.getLinkState(self.body_id, link, physicsClientId=self.client)[4], dtype=float)
+
     def external_force_n(self) -> np.ndarray:
         """The force (N, world frame) that everything outside the robot exerts on the hand through contact.
 

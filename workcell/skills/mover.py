@@ -34,6 +34,14 @@ from workcell.skills.motion import TrackResult, follow
 
 log = logging.getLogger(__name__)
 
+CONTACT_STOP_N = 15.0
+"""A free motion stops when the wrist's force sensor changes by this much: the hand met something."""
+CONTACT_CHECK_EVERY_STEPS = 4
+"""The guard reads the sensor at 60 Hz (every 4th step of 240 Hz)."""
+BACK_OFF_RAD = 0.15
+"""After an unexpected contact the arm goes back the way it came, this far (largest joint change)."""
+CONTACT_DEPTH_M = 0.02
+"""The obstacle is marked this far beyond the pad that felt it, against the force."""
 OPEN_HAND_REACH_M = 0.085
 """How far the open, splayed fingers reach in front of the TCP plus a margin: the pre-grasp standoff."""
 TWIST_RAD = np.pi / 2
@@ -108,6 +116,8 @@ class MoveResult:
     failure: PlanFailure | None = None
     """The planner's typed failure when the motion failed in planning (None otherwise): test this, not
     ``reason``."""
+    contact: bool = False
+    """The arm met something the planner did not know of, stopped and backed off."""
 
     @property
     def timed_out(self) -> bool:
@@ -135,6 +145,9 @@ class Mover:
         self.acceleration_limit[0] = min(self.acceleration_limit[0], 2.0)  # the lift carriage: m/s^2
         self.tracking_errors_m: list[float] = []
         self._tcp_in_flange: np.ndarray | None = None
+
+    on_contact: Callable[[np.ndarray], None] | None = None
+    """Told the world point of an unexpected contact (the sensed world model marks it occupied)."""
 
     def checker(self, allowed: tuple[int, ...] = (), target: TargetAllowance | None = None,
                 margin_m: float = 0.0, obstacle_slack_m: float = 0.0) -> CollisionChecker:
@@ -224,7 +237,37 @@ class Mover:
                 return self.plan_to(checker, goal_q, escape=False)
         if not result.ok:
             return MoveResult(False, f"plan:{result.failure.value}: {result.reason}", failure=result.failure)
-        return self.execute(result.path_q)
+        return self.guarded(checker, result.path_q)
+
+    def guarded(self, checker: CollisionChecker, path_q: np.ndarray) -> MoveResult:
+        """Execute a planned free motion, watching the wrist's force sensor: a jump of ``CONTACT_STOP_N``
+        is something the planner did not know of (wood behind leaves). The arm stops, the world model is
+        told where (``on_contact``, at the pad that felt it), and the arm goes back along its path
+        (``BACK_OFF_RAD``); the move has failed, and the caller tries another way against the updated map."""
+        hand = self.robot.hand
+        tare = hand.external_force_n()
+        felt: dict[str, np.ndarray] = {}
+
+        def unexpected() -> bool:
+            if self.sim.steps % CONTACT_CHECK_EVERY_STEPS:
+                return False
+            force = hand.external_force_n() - tare
+            if float(np.linalg.norm(force)) > CONTACT_STOP_N:
+                felt["force"] = force
+                return True
+            return False
+
+        move = self.execute(path_q, abort_if=unexpected)
+        if move.ok or "force" not in felt:
+            return move
+        force = felt["force"]
+        away = force / float(np.linalg.norm(force))
+        where = hand.pressed_link_position_m()
+        if self.on_contact is not None and where is not None:
+            self.on_contact(where - CONTACT_DEPTH_M * away)
+        self.execute(np.stack([self.current_q(), retraced(path_q, self.current_q(), BACK_OFF_RAD)]), velocity_scale=0.3)
+        return MoveResult(False, f"contact: {np.linalg.norm(force):.0f} N on the wrist; stopped and backed off",
+                          contact=True)
 
     def escape(self, checker: CollisionChecker) -> bool:
         """Out of a start state the planner calls colliding (a brushed spur, a fruit pressed on the hand,
@@ -304,6 +347,18 @@ class Mover:
                 return None, "cartesian: the arm would flip between waypoints"
             waypoints.append(res.q)
         return np.stack(waypoints), ""
+
+
+def retraced(path_q: np.ndarray, q: np.ndarray, back_rad: float) -> np.ndarray:
+    """The point of ``path_q`` (joint waypoints, densified) ``back_rad`` (largest joint change) before the
+    point nearest ``q``: where the arm was shortly before it got to ``q`` along that path."""
+    path = np.asarray(path_q, dtype=float)
+    dense = np.concatenate([np.linspace(a, b, 20, endpoint=False) for a, b in zip(path[:-1], path[1:], strict=True)]
+                           + [path[-1:]])
+    k = int(np.argmin(np.max(np.abs(dense - q), axis=1)))
+    back = np.max(np.abs(dense[:k + 1] - dense[k]), axis=1)
+    far = np.flatnonzero(back >= back_rad)
+    return dense[far[-1]] if len(far) else dense[0]
 
 
 def pull_moves(approach_world: np.ndarray) -> list[tuple[np.ndarray, float]]:

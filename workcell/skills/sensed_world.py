@@ -72,6 +72,8 @@ SELF_FILTER_SIZE_PX = (320, 240)
 """The robot's model is drawn at this size for the self filter, its outline grown by
 ``SELF_FILTER_GROW_PX`` (pixels of the frame) so that the edges of the fingers are the robot too."""
 SELF_FILTER_GROW_PX = 4
+CONTACT_MARK_M = 0.03
+"""An unexpected contact marks the map occupied within this of where it was felt."""
 MAP_OBSTACLE = -10
 """The id the planning world's map boxes go by (fruit go by their track index, 0 and up)."""
 GROUND = -11
@@ -199,6 +201,11 @@ class SensedWorld:
         t = self.fruit[fruit_id]
         t.gone = True
         self.map.clear_ball(t.centre_m, t.radius_m + FRUIT_CARVE_MARGIN_M)
+
+    def mark_contact(self, point_m: np.ndarray) -> None:
+        """The hand met something at ``point_m`` the map did not hold: it is wood now (``CONTACT_MARK_M``)."""
+        self.map.mark_occupied_ball(point_m, CONTACT_MARK_M)
+        log.info("contact marked in the map at %s", np.round(point_m, 3).tolist())
 
     def blocked(self) -> np.ndarray:
         """The planner's obstacle voxels (see the module docstring)."""

@@ -86,6 +86,7 @@ class Scene:
         self.trees = trees
         self.bins = bins
         self.monitor = monitor
+        self.hidden_wood_ids: list[int] = []
         self.seed = seed
         self._by_id = {f.id: f for f in fruits}
 
@@ -150,6 +151,20 @@ class Scene:
     def clip(self, fruit_id: str) -> DetachEvent:
         """Cut a fruit's stem (the harvest's clipper; the episode calls this while the hand holds it)."""
         return self.monitor.clip(self.fruit(fruit_id), self.sim.sim_time_s)
+
+    def add_hidden_branch(self, a_m: np.ndarray, b_m: np.ndarray, radius_m: float) -> int:
+        """A wooden bar from ``a_m`` to ``b_m``, static, added after the cameras looked (so no frame holds
+        it): for tests of what the robot does when its map missed wood. Scored as wood; its body id."""
+        from workcell.core.rotations import quaternions_z_to
+
+        a, b = np.asarray(a_m, dtype=float), np.asarray(b_m, dtype=float)
+        length = float(np.linalg.norm(b - a))
+        quat = quaternions_z_to((b - a)[None])[0].tolist()
+        shape = p.createCollisionShape(p.GEOM_CAPSULE, radius=radius_m, height=length, physicsClientId=self.client)
+        body = p.createMultiBody(0.0, shape, -1, basePosition=((a + b) / 2).tolist(), baseOrientation=quat,
+                                 physicsClientId=self.client)
+        self.hidden_wood_ids.append(body)
+        return body
 
     def clip_at(self, point_m: np.ndarray, reach_m: float) -> None:
         """The clipper, actuated where the hand is: it cuts the stem of the hanging fruit whose centre is
