@@ -126,3 +126,16 @@ def test_wood_no_camera_saw_is_hit_felt_marked_and_recorded():
     hits = [c for c in result.collisions if c["kind"] == "wood" and c["body"] == "hidden branch"]
     assert hits and hits[0]["peak_force_n"] > 15.0, result.collisions
     assert branch is not None
+
+
+@pytest.mark.slow
+def test_a_sensed_episode_gives_the_same_json_for_the_same_seed(tmp_path):
+    from workcell.referee.metrics import without_wall_clock
+
+    docs = []
+    for name in ("first", "again"):
+        out = tmp_path / f"{name}.json"
+        proc = run_cli("run", str(SMALL), "--seed", "2", "--world-model", "sensed", "--json", str(out), timeout=900)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        docs.append(without_wall_clock(json.loads(out.read_text())))
+    assert docs[0] == docs[1]
