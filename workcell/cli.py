@@ -220,6 +220,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="OMPL planners to compare (default RRTConnect)")
     p.add_argument("--time-limit", type=positive_float, default=1.0, metavar="S",
                    help="planning time per query (default 1 s)")
+    world_model_opt(p)
     seed_opt(p)
     p.add_argument("--log", type=output_file, metavar="PATH", help="write OMPL's benchmark log format")
     json_opt(p)

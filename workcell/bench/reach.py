@@ -160,8 +160,24 @@ def query_goal_set(query: ReachQuery, checker, closed_form: ClosedFormIK, ready:
                           checker.is_valid, checker.lower, checker.upper, max_goals=max_goals, accept=on_branch)
 
 
+def _surveyed_world(client: int, scenario, scene, renderer):
+    """The sensed world model after the platform cameras' survey of ``scene``."""
+    from perception.detect import DetectorSettings
+    from workcell.skills.sensed_world import SensedWorld
+    from workcell.skills.sensing import perception_settings, platform_camera, species_priors, survey_views
+
+    priors = species_priors(scenario)
+    model = SensedWorld(scenario, scene.robot, priors, scene.bins, clipper=lambda point, reach: None,
+                        colour_tolerance=DetectorSettings().colour_tolerance)
+    views = survey_views(client, scenario, renderer, priors, perception_settings(scenario))
+    for frame, found in zip(views.frames, views.per_camera, strict=True):
+        model.integrate(frame, platform_camera(scenario), found)
+    return model
+
+
 def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_limit_s: float, seed: int, *,
-                    planning_world: bool = True, clearance_m: float = CLEARANCE_M, max_goals: int | None = None):
+                    planning_world: bool = True, clearance_m: float = CLEARANCE_M, max_goals: int | None = None,
+                    world_model: str = "privileged"):
     """Run the benchmark; returns (summary document, benchlog PlannerRuns list, setup text, total time).
 
     ``max_goals``: goals per query (the query's goal plus other lift heights of its TCP pose); 1 plans to
@@ -169,6 +185,8 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
 
     ``planning_world``: check collisions in a separate planning world with obstacles inflated by
     ``clearance_m`` (the default); False checks in the simulated world itself (no clearance, 1 cm step).
+    ``world_model``: "privileged" (the planning world copies the true obstacles) or "sensed" (it is built
+    from the occupancy map of the platform cameras' survey, as an episode's first plan sees it).
     """
     import pybullet as p
 
@@ -176,7 +194,7 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
     from planning.benchlog import PlannerRuns, status_index
     from planning.goal_set import DEFAULT_MAX_GOALS
     from workcell.core.scenario import load_scenario
-    from workcell.core.sim import connect
+    from workcell.core.sim import connect, open_renderer
     from workcell.robot.arm import disabled_collision_pairs
     from workcell.world.planning_world import PlanningWorld
     from workcell.world.scene import build
@@ -188,10 +206,16 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
     client = connect()
     try:
         rng = np.random.default_rng(seed)
+        renderer = open_renderer(client) if world_model == "sensed" else None  # before any body
         scene = build(client, scenario, rng, seed=seed)
         robot = scene.robot
         obstacles = tuple(scene.obstacle_body_ids()) + tuple(scene.fruit_body_ids())
-        world = PlanningWorld.from_scene(scene, clearance_m) if planning_world else None
+        model = None
+        if world_model == "sensed":
+            model = _surveyed_world(client, scenario, scene, renderer)
+            world, obstacles = model.planning_world(clearance_m), None
+        else:
+            world = PlanningWorld.from_scene(scene, clearance_m) if planning_world else None
         checker = CollisionChecker(client, robot, obstacles, disabled_collision_pairs(robot.spec.srdf_path),
                                    world=world)
         options = checker.plan_options(None, WINDOW_RAD, VERIFY_STEP_M)
@@ -244,7 +268,9 @@ def reach_benchmark(scenario_name: str, queries: int, planners: list[str], time_
                 results[name] = per
                 runs.append(bench_runs)
         checker.close()
-        if world is not None:
+        if model is not None:
+            model.close()
+        elif world is not None:
             world.close()
         p.resetSimulation(physicsClientId=client)
     finally:

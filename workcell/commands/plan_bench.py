@@ -23,7 +23,8 @@ def run(args) -> int:
 
             raise InputError("--planners", None, f"unknown planner {name!r}; choose from {', '.join(planner_names())}")
         names.append(canonical)
-    doc, runs, setup, total = reach_benchmark(args.scenario, args.queries, names, args.time_limit, args.seed)
+    doc, runs, setup, total = reach_benchmark(args.scenario, args.queries, names, args.time_limit, args.seed,
+                                                world_model=args.world_model or "privileged")
     if args.log:
         from importlib.metadata import version
 
