@@ -186,7 +186,7 @@ def place(ctx: SkillContext, grade: str, fruit_body: int | None, fruit_in_tcp: n
             if q_goal is None:
                 return MoveResult(False, f"no collision-free posture over bin {grade} at lift {lift:.2f} m")
             ctx.bin_q[grade] = q_goal[1:].copy()
-        move = mover.plan_to(checker, q_goal)
+        move = mover.plan_to(checker, q_goal, guard=False)  # the held fruit loads the wrist
         if move.timed_out:
             # The posture over the bin does not depend on the lift: the same arm joints at other lift
             # heights are other goals for the way out of the canopy (opening the hand there drops it).
@@ -198,7 +198,7 @@ def place(ctx: SkillContext, grade: str, fruit_body: int | None, fruit_in_tcp: n
                     if checker.lower[0] <= q[0] <= checker.upper[0] and checker.is_valid(q):
                         goals.append(q)
             if len(goals) > 1:
-                move = mover.plan_to(checker, np.stack(goals))
+                move = mover.plan_to(checker, np.stack(goals), guard=False)
     finally:
         checker.close()
     if not move.ok:

@@ -225,7 +225,11 @@ class Mover:
         clipped = np.clip(q, lo, hi)
         return clipped if float(np.max(np.abs(clipped - q))) <= LIMIT_TOLERANCE else q
 
-    def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray, escape: bool = True) -> MoveResult:
+    def plan_to(self, checker: CollisionChecker, goal_q: np.ndarray, escape: bool = True,
+                guard: bool = True) -> MoveResult:
+        """Plan to ``goal_q`` (one goal or a set) and move there; ``guard``: watched by the wrist's force
+        sensor (:meth:`guarded`); off while the hand holds a fruit, whose load on the wrist changes as it
+        settles in the grip and swings (on the report seeds a guarded transport stopped on 15-104 N)."""
         start = self.current_q()
         with self.clock.timed("planning"), checker.session():
             result = plan(start, goal_q, checker.is_valid, checker.lower, checker.upper,
@@ -234,10 +238,10 @@ class Mover:
                           seed=int(self.rng.integers(2**31 - 1)), **checker.plan_options())
         if not result.ok and result.failure is PlanFailure.START_IN_COLLISION and escape:
             if self.escape(checker):
-                return self.plan_to(checker, goal_q, escape=False)
+                return self.plan_to(checker, goal_q, escape=False, guard=guard)
         if not result.ok:
             return MoveResult(False, f"plan:{result.failure.value}: {result.reason}", failure=result.failure)
-        return self.guarded(checker, result.path_q)
+        return self.guarded(checker, result.path_q) if guard else self.execute(result.path_q)
 
     def guarded(self, checker: CollisionChecker, path_q: np.ndarray) -> MoveResult:
         """Execute a planned free motion, watching the wrist's force sensor: a jump of ``CONTACT_STOP_N``
