@@ -46,7 +46,6 @@ from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, boxes
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
 from planning.pybullet_checker import base_link_frame, load_twin
-from workcell.world.bins import Bin
 from workcell.world.orchard import MAX_COMPOUND_CHILDREN, spatial_groups
 from workcell.world.planning_world import (
     BULLET_CONTACT_BREAKING_THRESHOLD_M,
@@ -302,15 +301,8 @@ class SensedPlanningWorld(PlanningWorld):
         robot = model.robot
         pos, orn = base_link_frame(robot.client, robot.body_id)
         twin = load_twin(client, robot.spec.urdf_path, pos, orn)
-        sim_body_of = {}
-        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
-        sim_body_of[cls._static(client, plane, (0.0, 0.0, clearance_m))] = GROUND
-        for b in model.bins:
-            if isinstance(b, Bin):
-                lo, hi = np.asarray(b.aabb.min_m), np.asarray(b.aabb.max_m)
-                box = p.createCollisionShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2 + clearance_m).tolist(),
-                                             physicsClientId=client)
-                sim_body_of[cls._static(client, box, tuple((hi + lo) / 2))] = GROUND_BIN
+        sim_body_of = {cls._ground(client, clearance_m): GROUND}
+        sim_body_of.update({body: GROUND_BIN for body, _ in cls._ground_bins(client, model.bins, clearance_m)})
         p.setPhysicsEngineParameter(contactBreakingThreshold=BULLET_CONTACT_BREAKING_THRESHOLD_M,
                                     physicsClientId=client)
         world = cls(client, robot, twin, clearance_m, sim_body_of, {})

@@ -109,8 +109,6 @@ class PlanningWorld:
 
         ``merge_fixed_links``: the twin with its fixed links merged (:func:`planning.pybullet_checker.load_twin`,
         the fast default); False loads the URDF's 29 links as they are (the same verdicts, for comparison)."""
-        from workcell.world.bins import Bin
-
         if not (np.isfinite(clearance_m) and clearance_m >= 0.0):
             raise ValueError(f"clearance_m must be a finite number >= 0, got {clearance_m!r}")
         client = p.connect(p.DIRECT)
@@ -122,8 +120,7 @@ class PlanningWorld:
             pos, orn = base_link_frame(scene.client, robot.body_id)
             twin = load_twin(client, robot.spec.urdf_path, pos, orn, merge_fixed_links=merge_fixed_links)
 
-            plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
-            sim_body_of[cls._static(client, plane, (0.0, 0.0, clearance_m))] = scene.ground_id
+            sim_body_of[cls._ground(client, clearance_m)] = scene.ground_id
             for tree in scene.trees:
                 if tree.geometry is None:
                     raise ValueError(f"tree {tree.name} has no geometry to copy")
@@ -132,12 +129,8 @@ class PlanningWorld:
                 if tree.leaves_collide:
                     for body, index in cls._leaves(client, tree.geometry, clearance_m):
                         sim_body_of[body] = tree.leaf_body_ids[index // LEAVES_PER_BODY]
-            for b in scene.bins:
-                if isinstance(b, Bin):  # rack bins are links of the robot (and of the twin)
-                    lo, hi = np.asarray(b.aabb.min_m), np.asarray(b.aabb.max_m)
-                    box = p.createCollisionShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2 + clearance_m).tolist(),
-                                                 physicsClientId=client)
-                    sim_body_of[cls._static(client, box, tuple((hi + lo) / 2))] = b.body_id
+            for body, b in cls._ground_bins(client, scene.bins, clearance_m):
+                sim_body_of[body] = b.body_id
             spheres = {}
             for fruit in scene.fruits:
                 shape = p.createCollisionShape(p.GEOM_SPHERE, radius=fruit.traits.bounding_radius_m + clearance_m,
@@ -165,6 +158,27 @@ class PlanningWorld:
                                  baseOrientation=orientation_xyzw, physicsClientId=client)
         p.setCollisionFilterGroupMask(body, -1, GROUP_OBSTACLE, MASK_OBSTACLE, physicsClientId=client)
         return body
+
+    @classmethod
+    def _ground(cls, client: int, clearance_m: float) -> int:
+        """The ground plane, raised by the clearance."""
+        plane = p.createCollisionShape(p.GEOM_PLANE, physicsClientId=client)
+        return cls._static(client, plane, (0.0, 0.0, clearance_m))
+
+    @classmethod
+    def _ground_bins(cls, client: int, bins, clearance_m: float) -> list[tuple[int, Any]]:
+        """The ground bins of ``bins`` as boxes (their outer AABB) + clearance: (body, bin). Rack bins are
+        links of the robot, and of the twin."""
+        from workcell.world.bins import Bin
+
+        out = []
+        for b in bins:
+            if isinstance(b, Bin):
+                lo, hi = np.asarray(b.aabb.min_m), np.asarray(b.aabb.max_m)
+                box = p.createCollisionShape(p.GEOM_BOX, halfExtents=((hi - lo) / 2 + clearance_m).tolist(),
+                                             physicsClientId=client)
+                out.append((cls._static(client, box, tuple((hi + lo) / 2)), b))
+        return out
 
     @classmethod
     def _wood(cls, client: int, tree: Any, clearance_m: float) -> list[int]:
