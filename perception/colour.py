@@ -26,6 +26,13 @@ def chromaticity(rgb: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([x[..., 0] / safe, x[..., 1] / safe], axis=-1), total
 
 
+def colour_distance(rgb: np.ndarray, colour_rgb) -> np.ndarray:
+    """(...) chromaticity distance of each pixel of ``rgb`` from ``colour_rgb`` (0..1 channels)."""
+    chroma, _ = chromaticity(rgb)
+    ref, _ = chromaticity(np.asarray(colour_rgb, dtype=np.float32))
+    return np.linalg.norm(chroma - ref, axis=-1)
+
+
 _BITS = 5
 """Bits kept per channel for the lookup table (32,768 colours; chromaticity resolution ~1/100)."""
 

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from perception.camera import invert_pose, transform
-from perception.colour import chromaticity
+from perception.colour import colour_distance
 from perception.types import ApproachClearance, Detection, Frame
 
 
@@ -187,9 +187,8 @@ class FrameCloud:
         self.depth_m = depth  # strided, for the hidden-spur test
         self._rays: tuple[np.ndarray, np.ndarray] | None = None
         if self.settings.ignore_leaves:
-            chroma, _ = chromaticity(frame.rgb[::s, ::s])
-            leaf, _ = chromaticity(np.asarray(self.settings.leaf_colour_rgb, dtype=np.float32))
-            self.usable &= np.linalg.norm(chroma - leaf, axis=-1) > self.settings.leaf_tolerance
+            leaf_distance = colour_distance(frame.rgb[::s, ::s], self.settings.leaf_colour_rgb)
+            self.usable &= leaf_distance > self.settings.leaf_tolerance
 
     def free_space(self, own: Detection, centre_world: np.ndarray, radius_m: float,
                    outer_radius_m: float | None = None) -> tuple[ApproachClearance, ...]:

@@ -41,7 +41,8 @@ from scipy import ndimage
 
 from perception.camera import CameraModel
 from perception.capture import capture, tiny_renderer
-from perception.colour import chromaticity, species_labels
+from perception.colour import MIN_BRIGHTNESS, chromaticity, colour_distance, species_labels
+from perception.free_space import FreeSpaceSettings
 from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, boxes
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
@@ -146,8 +147,8 @@ class SensedWorld:
         self.map = OccupancyMap(grid_lo, hi + GRID_MARGIN_M)
         self.canopy_box = (lo - CANOPY_MARGIN_M, hi + CANOPY_MARGIN_M)
         self.foliage_pushable = not scenario.orchard.leaves.collide
-        self.leaf_chroma, _ = chromaticity(np.asarray(scenario.orchard.leaves.colour_rgb, dtype=np.float32))
-        self.leaf_tolerance = 0.09
+        self.leaf_colour_rgb = tuple(scenario.orchard.leaves.colour_rgb)
+        self.leaf_tolerance = FreeSpaceSettings().leaf_tolerance
         self.priors = tuple(priors)
         self.colour_tolerance = float(colour_tolerance)
         self.harvest = {s.name: s.detachment.method for s in scenario.species}
@@ -185,9 +186,9 @@ class SensedWorld:
 
     def pixel_classes(self, frame: Frame) -> np.ndarray:
         """(H, W) class per pixel by colour: FRUIT where a species' colour, FOLIAGE where the leaves', else OTHER."""
-        chroma, total = chromaticity(frame.rgb)
+        _, total = chromaticity(frame.rgb)
         out = np.full(frame.depth_m.shape, OTHER, dtype=np.uint8)
-        leaf = (np.linalg.norm(chroma - self.leaf_chroma, axis=-1) < self.leaf_tolerance) & (total > 18.0)
+        leaf = (colour_distance(frame.rgb, self.leaf_colour_rgb) < self.leaf_tolerance) & (total > MIN_BRIGHTNESS)
         out[leaf] = FOLIAGE
         labels, _ = species_labels(frame.rgb, self.priors, self.colour_tolerance)
         out[labels >= 0] = FRUIT
