@@ -162,16 +162,13 @@ def query_goal_set(query: ReachQuery, checker, closed_form: ClosedFormIK, ready:
 
 def _surveyed_world(client: int, scenario, scene, renderer):
     """The sensed world model after the platform cameras' survey of ``scene``."""
-    from perception.detect import DetectorSettings
     from workcell.skills.sensed_world import SensedWorld
     from workcell.skills.sensing import perception_settings, platform_camera, species_priors, survey_views
 
     priors = species_priors(scenario)
-    model = SensedWorld(scenario, scene.robot, priors, scene.bins, clipper=lambda point, reach: None,
-                        colour_tolerance=DetectorSettings().colour_tolerance)
-    views = survey_views(client, scenario, renderer, priors, perception_settings(scenario))
-    for frame, found in zip(views.frames, views.per_camera, strict=True):
-        model.integrate(frame, platform_camera(scenario), found)
+    model = SensedWorld(scenario, scene.robot, priors, scene.bins, clipper=lambda point, reach: None)
+    model.integrate_survey(survey_views(client, scenario, renderer, priors, perception_settings(scenario)),
+                           platform_camera(scenario))
     return model
 
 

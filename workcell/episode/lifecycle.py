@@ -25,7 +25,6 @@ import numpy as np
 
 from perception.camera import CameraModel
 from perception.capture import capture
-from perception.detect import DetectorSettings
 from perception.pipeline import Percept, perceive_frame, sees_past, view_quality
 from perception.types import Frame
 from strategy.chooser import GraspChooser, ObjectAttributes, Ranking
@@ -154,16 +153,14 @@ class Episode:
         self.wrist_settings = perception_settings(self.scenario, close_up=True)
         self.wrist_camera = CameraModel.from_config(self.scenario.camera.wrist, "camera.wrist")
         if self.world_model_name == "sensed":
-            scene = self.scene
-            self.world_model = SensedWorld(self.scenario, self.robot, self.priors, scene.bins,
-                                           clipper=scene.clip_at, colour_tolerance=DetectorSettings().colour_tolerance)
+            self.world_model = SensedWorld(self.scenario, self.robot, self.priors, self.scene.bins,
+                                           clipper=self.scene.clip_at)
         else:
             self.world_model = PrivilegedAccess(self.scene)
         self.planning_world = self.world_model.planning_world(PLANNING_CLEARANCE_M)
         self.mover = Mover(self.robot, self.sim, self.world_model.obstacles, self.scenario.planner, self.rng,
                            self.clock, world=self.planning_world)
-        if isinstance(self.world_model, SensedWorld):
-            self.mover.on_contact = self.world_model.mark_contact
+        self.mover.on_contact = self.world_model.mark_contact
         self.skills = SkillContext(self.robot, self.sim, self.mover, self.clock, self.scenario, self.priors,
                                    self.world_model, self.scene.bin_for_grade)
         self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices, stage_now=self._stage_now,
@@ -177,8 +174,8 @@ class Episode:
         self.sim_t0 = self.sim.sim_time_s
         from workcell.skills.motion import command
 
-        if isinstance(self.world_model, SensedWorld):
-            self.survey()  # the sensed map starts unknown: a first look before the arm moves
+        if self.world_model.starts_unknown:
+            self.survey()  # a first look before the arm moves
         start = clear_start(self.skills, self.seed)
         self.robot.set_arm_q(start)  # the episode starts with the arm at its ready pose,
         command(self.robot, start, np.zeros_like(start))  # and the servos hold it there (not the load pose)
@@ -198,7 +195,7 @@ class Episode:
         if getattr(self, "planning_world", None) is not None:
             self.planning_world.close()
             self.planning_world = None
-        if isinstance(getattr(self, "world_model", None), SensedWorld):
+        if getattr(self, "world_model", None) is not None:
             self.world_model.close()
         self.world_model = None
         if self.client is not None:
@@ -218,10 +215,7 @@ class Episode:
         """Fruit seen by the platform camera stack inside the working section (each once, best view)."""
         with self.clock.timed("perception"):
             views = survey_views(self.client, self.scenario, self.renderer, self.priors, self.settings)
-            if isinstance(self.world_model, SensedWorld):
-                camera = platform_camera(self.scenario)
-                for frame, found in zip(views.frames, views.per_camera, strict=True):
-                    self.world_model.integrate(frame, camera, found)
+            self.world_model.integrate_survey(views, platform_camera(self.scenario))
             percepts = views.percepts
         section = self.scenario.episode.working_section
         return [q for q in percepts if section.contains(np.asarray(q.measurement.centre_world_m), -0.05)]
@@ -269,8 +263,7 @@ class Episode:
             frame = capture(self.client, self.wrist_camera, world_from_camera, self.renderer)
             self._last_wrist_frame = frame
             percepts = perceive_frame(frame, self.priors, self.wrist_settings)
-            if isinstance(self.world_model, SensedWorld):
-                self.world_model.integrate(frame, self.wrist_camera, percepts)
+            self.world_model.integrate(frame, self.wrist_camera, percepts)
         self.worklist.note_discoveries(percepts, visible_min)
         return percepts
 

@@ -41,6 +41,21 @@ class WorldModel(Protocol):
     def picked(self, fruit: int | None) -> None:
         """The hand took that fruit off its stem."""
 
+    starts_unknown: bool
+    """Whether the model is empty until the robot first looks (the episode surveys before moving)."""
+
+    def integrate(self, frame: Any, camera: Any, percepts: Any) -> None:
+        """Take in one camera frame and the fruit perception found in it."""
+
+    def integrate_survey(self, survey: Any, camera: Any) -> None:
+        """Take in every frame of a platform survey."""
+
+    def mark_contact(self, point_m: np.ndarray) -> None:
+        """The hand met something at ``point_m`` that the model did not hold."""
+
+    def close(self) -> None:
+        """Release what the model holds."""
+
 
 TOUCH_N = 0.2
 """A tactile reading above this normal force is a touch."""

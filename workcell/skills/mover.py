@@ -145,9 +145,8 @@ class Mover:
         self.acceleration_limit[0] = min(self.acceleration_limit[0], 2.0)  # the lift carriage: m/s^2
         self.tracking_errors_m: list[float] = []
         self._tcp_in_flange: np.ndarray | None = None
-
-    on_contact: Callable[[np.ndarray], None] | None = None
-    """Told the world point of an unexpected contact (the sensed world model marks it occupied)."""
+        self.on_contact: Callable[[np.ndarray], None] | None = None
+        """Told the world point of an unexpected contact (the world model marks it)."""
 
     def checker(self, allowed: tuple[int, ...] = (), target: TargetAllowance | None = None,
                 margin_m: float = 0.0, obstacle_slack_m: float = 0.0) -> CollisionChecker:

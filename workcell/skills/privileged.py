@@ -84,6 +84,21 @@ class PrivilegedAccess:
         fruit = self._scene.fruit_of_body(fruit_body) if fruit_body is not None else None
         return fruit is not None and fruit.detach_method == "clip"
 
+    starts_unknown = False
+    """The truth world is whole from the start."""
+
+    def integrate(self, frame, camera, percepts) -> None:
+        """Nothing to fuse: the planner's world is the truth."""
+
+    def integrate_survey(self, survey, camera) -> None:
+        """Nothing to fuse: the planner's world is the truth."""
+
+    def mark_contact(self, point_m: np.ndarray) -> None:
+        """Nothing to mark: the truth world already holds whatever the hand met."""
+
+    def close(self) -> None:
+        """Nothing of its own to release (the episode closes the planning world)."""
+
     def picked(self, fruit_body: int | None) -> None:
         """Nothing to update: the truth world follows the scene by itself."""
 

@@ -42,11 +42,13 @@ from scipy import ndimage
 from perception.camera import CameraModel
 from perception.capture import capture, tiny_renderer
 from perception.colour import MIN_BRIGHTNESS, chromaticity, colour_distance, species_labels
+from perception.detect import DetectorSettings
 from perception.free_space import FreeSpaceSettings
 from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, boxes
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
 from planning.pybullet_checker import base_link_frame, load_twin
+from workcell.skills.sensing import Survey
 from workcell.world.orchard import MAX_COMPOUND_CHILDREN, spatial_groups
 from workcell.world.planning_world import (
     BULLET_CONTACT_BREAKING_THRESHOLD_M,
@@ -135,8 +137,8 @@ class SensedWorld:
     """The robot's world model (see the module docstring), with the seam's methods for the skills."""
 
     def __init__(self, scenario, robot, priors: tuple[SpeciesPrior, ...], bins, *,
-                 clipper: Callable[[np.ndarray, float], None], colour_tolerance: float,
-                 unknown: str = "free") -> None:
+                 clipper: Callable[[np.ndarray, float], None],
+                 colour_tolerance: float = DetectorSettings().colour_tolerance, unknown: str = "free") -> None:
         if unknown not in ("free", "occupied"):
             raise ValueError(f"unknown must be 'free' or 'occupied', got {unknown!r}")
         self.unknown = unknown
@@ -159,7 +161,15 @@ class SensedWorld:
         self._self_filter = SelfFilter(robot)
         self._world: SensedPlanningWorld | None = None
 
+    starts_unknown = True
+    """The map holds nothing before the first look: the episode surveys before the arm moves."""
+
     # --- sensing --------------------------------------------------------------------------------------
+
+    def integrate_survey(self, survey: Survey, camera: CameraModel) -> None:
+        """Fuse every frame of a platform survey with what perception found in it."""
+        for frame, found in zip(survey.frames, survey.per_camera, strict=True):
+            self.integrate(frame, camera, found)
 
     def integrate(self, frame: Frame, camera: CameraModel, percepts: list[Percept] | tuple[Percept, ...]) -> None:
         """Fuse one frame and what perception found in it: the map, and the fruit tracks (new fruit join;
