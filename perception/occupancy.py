@@ -66,7 +66,6 @@ class OccupancyMap:
         """Per class (OTHER, FOLIAGE, FRUIT), how many rays ended in each voxel."""
         self.version = 0
         """Counts the changes (frames integrated, regions cleared): a planning world rebuilds when it moves."""
-        self.frames = 0
 
     # --- fusing frames --------------------------------------------------------------------------------
 
@@ -122,7 +121,6 @@ class OccupancyMap:
         for c in (OTHER, FOLIAGE, FRUIT):
             cells, counts = np.unique(end_flat[end_cls == c], return_counts=True)
             hits[c, cells] = np.minimum(hits[c, cells].astype(np.int64) + counts, np.iinfo(np.uint16).max)
-        self.frames += 1
         self.version += 1
 
     def clear_ball(self, centre_m, radius_m: float) -> None:

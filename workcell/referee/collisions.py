@@ -11,7 +11,7 @@ is scoring, not sensing; the robot feels its own contacts through the wrist sens
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import pybullet as p
 
@@ -34,10 +34,6 @@ class Collision:
     start_s: float
     end_s: float
     peak_force_n: float
-
-    def to_json(self) -> dict:
-        return {"kind": self.kind, "body": self.body, "stage": self.stage, "start_s": self.start_s,
-                "end_s": self.end_s, "peak_force_n": self.peak_force_n}
 
 
 class CollisionLog:
@@ -90,4 +86,4 @@ class CollisionLog:
             del self._open[body]
 
     def to_json(self) -> list[dict]:
-        return [c.to_json() for c in self.collisions]
+        return [asdict(c) for c in self.collisions]

@@ -204,11 +204,15 @@ class SensedWorld:
         out[labels >= 0] = FRUIT
         return out
 
+    def track(self, fruit_id: int | None) -> FruitTrack | None:
+        """The track of a fruit id (None for None or an id the model never gave out)."""
+        return self.fruit[fruit_id] if fruit_id is not None and 0 <= fruit_id < len(self.fruit) else None
+
     def picked(self, fruit_id: int | None) -> None:
         """The robot took this fruit off its stem: its track is closed and its place is free."""
-        if fruit_id is None or not 0 <= fruit_id < len(self.fruit):
+        t = self.track(fruit_id)
+        if t is None:
             return
-        t = self.fruit[fruit_id]
         t.gone = True
         self.map.clear_ball(t.centre_m, t.radius_m + FRUIT_CARVE_MARGIN_M)
 
@@ -282,16 +286,13 @@ class SensedWorld:
 
     def needs_clip(self, fruit_id: int | None) -> bool:
         """Whether the species of the fruit (as perceived) is harvested by cutting its stem."""
-        if fruit_id is None or not 0 <= fruit_id < len(self.fruit):
-            return False
-        return self.harvest.get(self.fruit[fruit_id].measurement.species) == "clip"
+        t = self.track(fruit_id)
+        return t is not None and self.harvest.get(t.measurement.species) == "clip"
 
     def clip_stem(self, fruit_id: int | None) -> None:
         """The clipper cuts where the hand holds the fruit: at the point between the fingers."""
-        point = self.robot.tcp_pose().position_m
-        if fruit_id is not None and 0 <= fruit_id < len(self.fruit):
-            point = self.fruit[fruit_id].centre_m
-        self._clipper(point, CLIPPER_REACH_M)
+        t = self.track(fruit_id)
+        self._clipper(self.robot.tcp_pose().position_m if t is None else t.centre_m, CLIPPER_REACH_M)
 
     def close(self) -> None:
         self._self_filter.close()
