@@ -34,6 +34,8 @@ class Collision:
     start_s: float
     end_s: float
     peak_force_n: float
+    robot_link: str = ""
+    """The robot's link that carried the largest force of the peak step (the hand's, or the arm's)."""
 
 
 class CollisionLog:
@@ -47,6 +49,7 @@ class CollisionLog:
         """The fruit being picked: the hand is meant to touch it."""
         self.collisions: list[Collision] = []
         self._open: dict[int, Collision] = {}
+        self._link_names: dict[int, str] = {}
         self._kind: dict[int, tuple[str, str]] = {scene.ground_id: ("ground", "ground")}
         for tree in scene.trees:
             self._kind[tree.wood_body_id] = ("wood", tree.name)
@@ -64,6 +67,7 @@ class CollisionLog:
             return
         robot = self.scene.robot.body_id
         force: dict[int, float] = {}
+        link_force: dict[int, dict[int, float]] = {}
         for pt in p.getContactPoints(bodyA=robot, physicsClientId=self.scene.client):
             other = pt[2]
             if other in self.scene.hidden_wood_ids and other not in self._kind:
@@ -72,6 +76,8 @@ class CollisionLog:
                 if other in self._fruit and not self._fruit[other].attached:
                     continue  # a fruit in the rack's bins or on the ground is no neighbour on its stem
                 force[other] = force.get(other, 0.0) + pt[9]
+                per_link = link_force.setdefault(other, {})
+                per_link[pt[3]] = per_link.get(pt[3], 0.0) + pt[9]
         now = sim.sim_time_s
         for body, f in force.items():
             c = self._open.get(body)
@@ -81,9 +87,19 @@ class CollisionLog:
                 self._open[body] = c
                 self.collisions.append(c)
             c.end_s = now
-            c.peak_force_n = max(c.peak_force_n, f)
+            if f > c.peak_force_n or not c.robot_link:
+                c.peak_force_n = max(c.peak_force_n, f)
+                per_link = link_force[body]
+                c.robot_link = self._link_name(max(per_link, key=per_link.get))
         for body in [b for b, c in self._open.items() if b not in force and now - c.end_s > GAP_S]:
             del self._open[body]
+
+    def _link_name(self, link: int) -> str:
+        if link not in self._link_names:
+            robot = self.scene.robot.body_id
+            self._link_names[link] = (p.getBodyInfo(robot, physicsClientId=self.scene.client)[0].decode() if link < 0
+                                      else p.getJointInfo(robot, link, physicsClientId=self.scene.client)[12].decode())
+        return self._link_names[link]
 
     def to_json(self) -> list[dict]:
         return [asdict(c) for c in self.collisions]
