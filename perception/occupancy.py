@@ -65,6 +65,9 @@ class OccupancyMap:
         self.hits = np.zeros((3, *self.shape), dtype=np.uint16)
         """Per class (OTHER, FOLIAGE, FRUIT), how many rays ended in each voxel."""
         self.version = 0
+        """Counts changes of the evidence: frames, cleared and marked balls."""
+        self.carves = 0
+        """Counts :meth:`mark_free_unknown` calls that turned unknown voxels free."""
         """Counts the changes (frames integrated, regions cleared): a planning world rebuilds when it moves."""
 
     # --- fusing frames --------------------------------------------------------------------------------
@@ -133,6 +136,21 @@ class OccupancyMap:
         self.observed[idx] = True
         self.hits[(slice(None), *idx)] = 0
         self.version += 1
+
+    def mark_free_unknown(self, points_m: np.ndarray) -> bool:
+        """Mark the unknown voxels holding any of ``points_m`` free (seen, one miss): space something of
+        known shape was in (the robot's own body). Observed voxels keep their evidence. Whether any changed
+        (counted in :attr:`carves`, not :attr:`version`: only the unknown space changed)."""
+        flat = self._flat(np.asarray(points_m, dtype=float).reshape(-1, 3))
+        flat = np.unique(flat[flat >= 0])
+        seen = self.observed.reshape(-1)
+        flat = flat[~seen[flat]]
+        if len(flat) == 0:
+            return False
+        seen[flat] = True
+        self.log_odds.reshape(-1)[flat] = self.settings.miss_log_odds
+        self.carves += 1
+        return True
 
     def mark_occupied_ball(self, centre_m, radius_m: float) -> None:
         """Mark the voxels within ``radius_m`` of ``centre_m`` occupied, as hard as hits can make them:

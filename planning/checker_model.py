@@ -39,6 +39,13 @@ cannot move, so their contacts with obstacles say nothing about q) meet only the
 GROUP_TWIN_MOVING = 1 << 4
 GROUP_TWIN_BASE = 1 << 5
 GROUP_ATTACHED = 1 << 6
+GROUP_KEEP_OUT = 1 << 7
+"""Obstacles for some of the twin's links only (the planning world's ``keep_out_links``, which also carry
+GROUP_TWIN_KEEP_OUT): a sensed world's space no camera saw, which the hand may enter and the arm behind it
+may not. pybullet pairs two bodies when either one's group is in the other's mask, so these masks meet
+nothing but that second group."""
+GROUP_TWIN_KEEP_OUT = 1 << 8
+MASK_KEEP_OUT = GROUP_TWIN_KEEP_OUT
 MASK_OBSTACLE = GROUP_TWIN_MOVING | GROUP_ATTACHED | 1  # 1: pybullet's default group (rays)
 MASK_TWIN_MOVING = GROUP_OBSTACLE | GROUP_TWIN_MOVING | GROUP_TWIN_BASE
 MASK_TWIN_BASE = GROUP_TWIN_MOVING
@@ -52,6 +59,8 @@ class PlanningWorldLike(Protocol):
     twin_id: int
     clearance_m: float
     sim_body_of: dict[int, int]
+    keep_out_links: frozenset[str]
+    """Twin links that also meet the world's GROUP_KEEP_OUT bodies (empty: none are)."""
 
     def refresh(self) -> None: ...
 

@@ -48,6 +48,7 @@ from planning.checker_model import (
     ATTACHED_PARK_OFFSET_M,
     GROUP_ATTACHED,
     GROUP_TWIN_BASE,
+    GROUP_TWIN_KEEP_OUT,
     GROUP_TWIN_MOVING,
     MASK_ATTACHED,
     MASK_TWIN_BASE,
@@ -207,10 +208,12 @@ class CollisionChecker(CheckerBase):
                                         targetVelocities=[0.0] * len(movable), forces=[1e6] * len(movable),
                                         physicsClientId=client)
         if world is not None:
-            for link in self._link_names:
+            keep_out = getattr(world, "keep_out_links", frozenset())
+            for link, name in self._link_names.items():
                 fixed = self.rigid_root(link) == -1
-                p.setCollisionFilterGroupMask(self.twin_id, link, GROUP_TWIN_BASE if fixed else GROUP_TWIN_MOVING,
-                                              MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING, physicsClientId=client)
+                group = GROUP_TWIN_BASE if fixed else GROUP_TWIN_MOVING | (GROUP_TWIN_KEEP_OUT if name in keep_out else 0)
+                p.setCollisionFilterGroupMask(self.twin_id, link, group, MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING,
+                                              physicsClientId=client)
         self._attached_id: int | None = None
         self._lever_arms: np.ndarray | None = None
         self._spheres: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None

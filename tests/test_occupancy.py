@@ -115,3 +115,17 @@ def test_a_rendered_box_lands_in_the_map_where_it_stands():
     assert np.all(occupied[:, 0] < centre[0] - half + 2 * v)  # only its face toward the camera
     assert m.state_at(np.array([centre])).tolist() == [0]
     assert m.state_at(np.array([[0.8, 0.05, 1.0]])).tolist() == [1]
+
+
+def test_space_the_body_was_in_turns_free_but_seen_evidence_stays():
+    occupancy = _map()
+    occupancy.integrate(_wall_frame(1.5))
+    wall = EYE_M + [1.5, 0.0, 0.0]
+    behind = EYE_M + [2.0, 0.0, 0.0]
+    assert occupancy.state_at(np.stack([wall, behind])).tolist() == [2, 0]
+    version, carves = occupancy.version, occupancy.carves
+    assert occupancy.mark_free_unknown(np.stack([wall, behind]))
+    assert occupancy.state_at(np.stack([wall, behind])).tolist() == [2, 1]  # the wall's hits keep it
+    assert (occupancy.version, occupancy.carves) == (version, carves + 1)  # the evidence is the same
+    assert not occupancy.mark_free_unknown(behind[None])  # nothing new: the planner's world is not rebuilt
+    assert occupancy.carves == carves + 1

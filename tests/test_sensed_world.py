@@ -67,7 +67,7 @@ def test_the_map_holds_no_robot_and_its_hard_voxels_are_wood(sensed_episode):
     model = sensed_episode.world_model
     occupied = model.map.occupied()
     centres = model.map.centres_m(np.nonzero(occupied))
-    candidates = centres[_inside_any(centres, _robot_boxes(sensed_episode, 0.0))]
+    candidates = centres[_inside_any(centres, _robot_boxes(sensed_episode, 0.03))]
     client, robot = sensed_episode.client, sensed_episode.robot.body_id
     ball = p.createCollisionShape(p.GEOM_SPHERE, radius=0.005, physicsClientId=client)
     in_robot = [c for c in candidates if p.getClosestPoints(robot, -1, 0.0, collisionShapeB=ball,
@@ -97,18 +97,29 @@ def test_a_sensed_episode_picks_and_says_which_world_it_planned_in(tmp_path):
 @pytest.mark.slow
 def test_wood_no_camera_saw_is_hit_felt_marked_and_recorded():
     """A branch put across the arm's way after the survey: the map does not hold it, the planner plans
-    through it, the wrist feels it, the arm stops and backs off, the map holds it now, and the referee
-    records a wood collision."""
+    through it, the arm feels it (its joint torques, or the wrist where the hand meets it: then the map
+    holds it now), stops and backs off, and the referee records a wood collision."""
     from workcell.robot.grasp_poses import TcpPose
 
     with Episode(str(SMALL), 3, world_model="sensed") as episode:
         mover = episode.mover
+        from workcell.skills.motion import command
+
+        ready = np.asarray(episode.robot.spec.keyframes["ready"], dtype=float)
+        ready[0] = 0.6  # the arm at the lift height where the way in front of the hand is empty in the map
+        episode.robot.set_arm_q(ready)
+        command(episode.robot, ready, np.zeros_like(ready))
+        episode.skills.settle(0.3)
         start = episode.robot.tcp_pose()
+        model = episode.world_model
+        def occupied_near(point: np.ndarray, radius_m: float) -> int:
+            return int(np.sum(model.map.state_at(model.map.centres_m(model.map.ball_indices(point, radius_m))) == 2))
+
         goal_position = start.position_m + np.array([0.35, 0.0, 0.0])
         middle = 0.5 * (start.position_m + goal_position) + np.array([0.04, 0.0, 0.0])
         branch = episode.scene.add_hidden_branch(middle + [0.0, -0.3, 0.0], middle + [0.0, 0.3, 0.0], 0.02)
-        model = episode.world_model
-        assert model.map.state_at(middle[None]).tolist() != [2]  # no camera saw it
+        assert occupied_near(middle, 0.03) == 0  # no camera saw it
+        marked_before = occupied_near(middle, 0.06)
         checker = mover.checker()
         try:
             goal = mover.ik(checker, TcpPose(goal_position, np.asarray(start.quaternion_xyzw)), [mover.current_q()])
@@ -121,7 +132,10 @@ def test_wood_no_camera_saw_is_hit_felt_marked_and_recorded():
         touching = [c for c in p.getContactPoints(episode.robot.body_id, branch, physicsClientId=episode.client)
                     if c[8] < 0.0]
         assert not touching  # backed off: nothing presses on the branch any more
-        assert model.map.state_at(model.map.centres_m(model.map.ball_indices(middle, 0.06))).max() == 2
+        if "wrist" in move.reason:  # the hand felt it: the pad marks the map there
+            assert occupied_near(middle, 0.06) > marked_before
+        else:  # the arm met it first: its joint torques felt it, and do not say where along the arm
+            assert "beyond the arm model" in move.reason, move.reason
         result = episode.result()
     hits = [c for c in result.collisions if c["kind"] == "wood" and c["body"] == "hidden branch"]
     assert hits and hits[0]["peak_force_n"] > 15.0, result.collisions
@@ -139,3 +153,41 @@ def test_a_sensed_episode_gives_the_same_json_for_the_same_seed(tmp_path):
         assert proc.returncode == 0, proc.stderr[-3000:]
         docs.append(without_wall_clock(json.loads(out.read_text())))
     assert docs[0] == docs[1]
+
+
+@pytest.mark.slow
+def test_unknown_canopy_space_keeps_the_arm_out_and_lets_the_hand_in(sensed_episode):
+    """The "hand-only" policy's keep-out boxes meet the arm behind the wrist and never the hand: a box of
+    them around the whole robot is met by arm links only (and by some: the trip)."""
+    from workcell.skills.sensed_world import ARM_LINKS, UNSEEN
+
+    model = sensed_episode.world_model
+    lo, hi = model.unseen_cells()
+    assert len(lo) > 100  # after the survey, most of the canopy's inside is unknown
+    world = model.planning_world()
+    mover = sensed_episode.mover
+    q = mover.current_q()
+    checker = mover.checker()
+    try:
+        assert not [c for c in checker.contacts(q) if c[1] == UNSEEN]  # the arm starts out of the canopy
+    finally:
+        checker.close()
+    tcp = sensed_episode.robot.tcp_pose().position_m
+    world._unseen_bodies += world._add_boxes((tcp - 2.0)[None], (tcp + 2.0)[None], UNSEEN, keep_out=True)
+    checker = mover.checker()
+    try:
+        links = {link for link, other in checker.contacts(q) if other == UNSEEN}
+    finally:
+        checker.close()
+        world._unseen = world._unseen_at = None  # rebuilt without the test's box at the next check
+    assert links and links <= ARM_LINKS, links
+
+
+@pytest.mark.slow
+def test_space_the_arm_has_been_in_is_no_longer_unknown(sensed_episode):
+    model = sensed_episode.world_model
+    poses = model._self_filter.world_from_links(model._body_links)
+    inside = np.concatenate([pts @ T[:3, :3].T + T[:3, 3] for T, pts in zip(poses, model._body_points, strict=True)])
+    model._body_q = None
+    model.body_moved()
+    assert len(inside) > 1000 and not np.any(model.map.state_at(inside) == 0)

@@ -207,6 +207,10 @@ class EpisodeConfig:
     """What the robot plans against: "sensed", the occupancy map of its own depth frames and the fruit it
     perceived (workcell/skills/sensed_world.py); "privileged", a copy of the simulator's true wood and
     fruit, labelled as the upper bound (workcell/skills/privileged.py)."""
+    unknown_space: Literal["hand-only", "free", "occupied"] = "hand-only"
+    """How a sensed world plans through canopy space no camera saw: "hand-only", the hand may enter it and
+    the arm behind the wrist may not; "free", every link may (as MoveIt's OctoMap scene has it); "occupied",
+    none may. The privileged world has no unknown space."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -154,13 +154,14 @@ class Episode:
         self.wrist_camera = CameraModel.from_config(self.scenario.camera.wrist, "camera.wrist")
         if self.world_model_name == "sensed":
             self.world_model = SensedWorld(self.scenario, self.robot, self.priors, self.scene.bins,
-                                           clipper=self.scene.clip_at)
+                                           clipper=self.scene.clip_at, unknown=self.scenario.episode.unknown_space)
         else:
             self.world_model = PrivilegedAccess(self.scene)
         self.planning_world = self.world_model.planning_world(PLANNING_CLEARANCE_M)
         self.mover = Mover(self.robot, self.sim, self.world_model.obstacles, self.scenario.planner, self.rng,
                            self.clock, world=self.planning_world)
         self.mover.on_contact = self.world_model.mark_contact
+        self.sim.add_hook(self._body_moved)
         self.skills = SkillContext(self.robot, self.sim, self.mover, self.clock, self.scenario, self.priors,
                                    self.world_model, self.scene.bin_for_grade)
         self.referee = Referee(self.scene, self.scenario, self.hand.contact_link_indices, stage_now=self._stage_now,
@@ -392,6 +393,13 @@ class Episode:
 
     _STAGE_AFTER = {None: Stage.REACH, Stage.REACH: Stage.GRASP, Stage.GRASP: Stage.DETACH, Stage.DETACH: Stage.PLACE,
                     Stage.PLACE: Stage.DONE, Stage.DONE: Stage.DONE}
+
+    BODY_MOVED_EVERY_STEPS = 12
+    """The world model is told the robot's body moved at 20 Hz (:meth:`WorldModel.body_moved`)."""
+
+    def _body_moved(self, sim) -> None:
+        if sim.steps % self.BODY_MOVED_EVERY_STEPS == 0 and self.world_model is not None:
+            self.world_model.body_moved()
 
     def _stage_now(self) -> str:
         """The current pick's stage (the one after the last it marked), "travel" between picks."""

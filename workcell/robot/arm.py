@@ -120,6 +120,8 @@ class Robot:
         spec: RobotSpec | None = None,
     ) -> None:
         self.client = client
+        self._movable: list[int] | None = None
+        self._arm_slots: list[int] = []
         self.spec = spec if spec is not None else RobotSpec.default()
         self.base_position_m = np.asarray(base_position_m, dtype=float)
         self.base_yaw_rad = float(base_yaw_rad)
@@ -193,6 +195,22 @@ class Robot:
     def arm_qd(self) -> np.ndarray:
         states = p.getJointStates(self.body_id, self.arm_joint_indices, physicsClientId=self.client)
         return np.array([s[1] for s in states])
+
+    def torque_reading(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The joint encoders and motor torques: (q, qd) of every movable joint (the model's order) and the
+        arm joints' measured torques (N m; N for the lift), as a servo drive reports them from its current."""
+        if self._movable is None:
+            self._movable = [j for j in range(p.getNumJoints(self.body_id, physicsClientId=self.client))
+                             if p.getJointInfo(self.body_id, j, physicsClientId=self.client)[2] != p.JOINT_FIXED]
+            self._arm_slots = [self._movable.index(j) for j in self.arm_joint_indices]
+        states = p.getJointStates(self.body_id, self._movable, physicsClientId=self.client)
+        return (np.array([s[0] for s in states]), np.array([s[1] for s in states]),
+                np.array([states[k][3] for k in self._arm_slots]))
+
+    def model_torques(self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray) -> np.ndarray:
+        """The arm joints' torques the robot's own model (its URDF: no payload) needs for that motion."""
+        tau = p.calculateInverseDynamics(self.body_id, q.tolist(), qd.tolist(), qdd.tolist(), physicsClientId=self.client)
+        return np.asarray(tau)[self._arm_slots]
 
     def command_arm_q(self, q: Sequence[float], max_velocity: float | Sequence[float] | None = None) -> None:
         """Position control toward ``q`` with the published torque limits (and velocity limits)."""

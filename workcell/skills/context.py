@@ -53,6 +53,9 @@ class WorldModel(Protocol):
     def mark_contact(self, point_m: np.ndarray) -> None:
         """The hand met something at ``point_m`` that the model did not hold."""
 
+    def body_moved(self) -> None:
+        """Called as the robot moves (every few physics steps): the space its body is in is free."""
+
     def close(self) -> None:
         """Release what the model holds."""
 

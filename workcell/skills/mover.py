@@ -36,6 +36,13 @@ log = logging.getLogger(__name__)
 
 CONTACT_STOP_N = 15.0
 """A free motion stops when the wrist's force sensor changes by this much: the hand met something."""
+JOINT_TORQUE_STOP = (500.0, 15.0, 15.0, 10.0, 6.0, 6.0, 4.0)
+"""A free motion also stops when a joint's measured torque departs from what the arm's own model needs
+for the measured motion by this much (N for the lift, N m), at two readings in a row: a contact on the
+arm, which the wrist's sensor cannot feel (sensorless collision detection from motor currents, as
+UR's e-Series arms do)."""
+CONTACT_MARK_MIN_N = 5.0
+"""A stop on the joint torques is the hand's contact (marked at the pad) when the wrist feels this much."""
 CONTACT_CHECK_EVERY_STEPS = 4
 """The guard reads the sensor at 60 Hz (every 4th step of 240 Hz)."""
 BACK_OFF_RAD = 0.15
@@ -247,22 +254,40 @@ class Mover:
         is something the planner did not know of (wood behind leaves). The arm stops, the world model is
         told where (``on_contact``, at the pad that felt it), and the arm goes back along its path
         (``BACK_OFF_RAD``); the move has failed, and the caller tries another way against the updated map."""
-        hand = self.robot.hand
+        hand, robot = self.robot.hand, self.robot
         tare = hand.external_force_n()
         felt: dict[str, np.ndarray] = {}
+        limit = np.asarray(JOINT_TORQUE_STOP)
+        last = {"qd": None, "over": 0}
 
         def unexpected() -> bool:
-            if self.sim.steps % CONTACT_CHECK_EVERY_STEPS:
+            q, qd, tau = robot.torque_reading()
+            previous, last["qd"] = last["qd"], qd
+            if self.sim.steps % CONTACT_CHECK_EVERY_STEPS or previous is None:
                 return False
             force = hand.external_force_n() - tare
             if float(np.linalg.norm(force)) > CONTACT_STOP_N:
                 felt["force"] = force
                 return True
+            residual = tau - robot.model_torques(q, qd, (qd - previous) / self.sim.time_step_s)
+            last["over"] = last["over"] + 1 if np.any(np.abs(residual) > limit) else 0
+            if last["over"] >= 2:
+                felt["torque"] = residual
+                return True
             return False
 
         move = self.execute(path_q, abort_if=unexpected)
-        if move.ok or "force" not in felt:
+        if move.ok or not felt:
             return move
+        if "torque" in felt:
+            force = hand.external_force_n() - tare
+            if float(np.linalg.norm(force)) > CONTACT_MARK_MIN_N:  # the hand: the wrist feels it too
+                felt["force"] = force
+        if "force" not in felt:  # on the arm: where along it is not known, so nothing is marked
+            self.execute(np.stack([self.current_q(), retraced(path_q, self.current_q(), BACK_OFF_RAD)]), velocity_scale=0.3)
+            joint = int(np.argmax(np.abs(felt["torque"]) / limit))
+            return MoveResult(False, f"contact: {felt['torque'][joint]:+.0f} on joint {joint} beyond the arm model; "
+                              "stopped and backed off", contact=True)
         force = felt["force"]
         away = force / float(np.linalg.norm(force))
         where = hand.pressed_link_position_m()

@@ -96,6 +96,9 @@ class PrivilegedAccess:
     def mark_contact(self, point_m: np.ndarray) -> None:
         """Nothing to mark: the truth world already holds whatever the hand met."""
 
+    def body_moved(self) -> None:
+        """Nothing to learn: the truth world holds no unknown space."""
+
     def close(self) -> None:
         """Nothing of its own to release (the episode closes the planning world)."""
 

@@ -36,6 +36,10 @@ ALTERNATIVE_DIRECTIONS = 6
 ALTERNATIVE_LIFTS_M = lift_offsets_m(span_m=0.3, step_m=0.05)[1:]
 """Lift offsets tried for another posture of a pre-grasp pose whose straight approach is blocked."""
 
+MAX_CONTACTS_PER_REACH = 2
+"""After this many unexpected contacts on the way to one fruit's pre-grasp pose the robot gives that reach
+up: each contact is a blow to the tree, and feeling on around hidden wood cost up to ten blows a fruit."""
+
 BlockedLine = tuple[ApproachPoses, np.ndarray]
 """An approach whose pre-grasp posture has a verified IK solution but no open straight line (yet)."""
 
@@ -136,6 +140,7 @@ def to_pre_grasp(ctx: SkillContext, target: Target, approaches: list[ApproachPos
         # are kept for a second pass (the wrist look may still move the fruit's estimated centre).
         blocked_lines: list[BlockedLine] = []
         move = None
+        contacts = 0
         for a in approaches:
             res = mover.ik(checker, a.pre_grasp, [mover.current_q(), *ctx.ik_seeds()])
             if not res.ok:
@@ -151,6 +156,9 @@ def to_pre_grasp(ctx: SkillContext, target: Target, approaches: list[ApproachPos
             if move.ok:
                 target.approach = a
                 break
+            contacts += move.contact
+            if contacts >= MAX_CONTACTS_PER_REACH:
+                return move, []
         if move is None or not move.ok:
             # Blocked for the likely configuration: directions where another configuration the
             # paper's loop would try has an open line come first (then the attempts that would only
@@ -171,6 +179,9 @@ def to_pre_grasp(ctx: SkillContext, target: Target, approaches: list[ApproachPos
                 move = mover.plan_to(checker, q)
                 if move.ok:
                     target.approach = a
+                    break
+                contacts += move.contact
+                if contacts >= MAX_CONTACTS_PER_REACH:
                     break
     finally:
         checker.close()

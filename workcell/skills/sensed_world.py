@@ -17,10 +17,12 @@ What the planner avoids (:meth:`SensedWorld.blocked`):
 - voxels occupied by anything but foliage (foliage the hand pushes through when the scenario's leaves
   do not collide), grown by one voxel: a ray passing a thin spur's voxel clears it, and the grown map
   holds every wood point the survey saw (docs/episodes.md gives the figures);
-- unknown voxels by ``unknown``: "free" (the default, as MoveIt's OctoMap planning scene treats them:
-  the arm may meet hidden wood, senses it and backs off), or "occupied" inside the canopy box (the
-  working section grown by ``CANOPY_MARGIN_M``), which keeps the arm out of every place no camera saw
-  and leaves most fruit behind leaves unreachable (docs/episodes.md gives both);
+- unknown voxels inside the canopy box (the working section grown by ``CANOPY_MARGIN_M``) by
+  ``unknown``: "hand-only" (the default): the hand may go where no camera saw (its moves are guarded, and
+  its close looks clear the space in front of it), the arm behind the wrist may not (``ARM_LINKS``: the
+  links that met hidden wood hardest, where the wrist's force sensor cannot feel it); "free", as
+  MoveIt's OctoMap planning scene treats them (the arm may meet hidden wood); "occupied" for every link,
+  which leaves most fruit behind leaves unreachable (docs/episodes.md gives all three);
 - every perceived fruit as a ball of its largest semi-axis (the voxels of its surface carved out), so
   that the target and the neighbours the fingers may brush aside can be told from the wood.
 
@@ -47,7 +49,9 @@ from perception.free_space import FreeSpaceSettings
 from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, boxes
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
+from planning.checker_model import GROUP_KEEP_OUT, MASK_KEEP_OUT
 from planning.pybullet_checker import base_link_frame, load_twin
+from workcell.robot.body_points import link_interior_points
 from workcell.skills.sensing import Survey
 from workcell.world.orchard import MAX_COMPOUND_CHILDREN, spatial_groups
 from workcell.world.planning_world import (
@@ -80,6 +84,22 @@ MAP_OBSTACLE = -10
 """The id the planning world's map boxes go by (fruit go by their track index, 0 and up)."""
 GROUND = -11
 GROUND_BIN = -12
+UNSEEN = -13
+"""The id of the keep-out boxes of unknown canopy space (``unknown = "hand-only"``)."""
+UNKNOWN_POLICIES = ("hand-only", "free", "occupied")
+ARM_LINKS = frozenset({"shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link"})
+"""The arm behind the wrist: kept out of unknown canopy space by the "hand-only" policy."""
+BODY_LINKS = ARM_LINKS | {"wrist_3_link", "palm"}
+"""Links whose place marks unknown space free as the robot moves (:meth:`SensedWorld.body_moved`): the
+fingers are too thin for a point a voxel inside them."""
+BODY_INSET_M = 0.01
+"""Only points this far inside the links' collision geometry count: the voxel holding one cannot reach
+much beyond the link's surface."""
+BODY_MOVED_RAD = 0.02
+"""The body's place is taken again once a joint moved this much since the last time."""
+UNSEEN_CELL_VOXELS = 2
+"""Unknown space is boxed for the arm in cells of this many voxels a side (4 cm), a cell counting when
+most of its voxels are unknown: a tenth of the boxes of the voxels themselves."""
 CLIPPER_REACH_M = 0.06
 """The clipper cuts the stem of the fruit whose centre is this close to the point between the fingers."""
 
@@ -112,11 +132,26 @@ class SelfFilter:
         self.joints = list(range(p.getNumJoints(robot.body_id, physicsClientId=robot.client)))
         self.renderer = tiny_renderer(self.client)
 
-    def mask(self, frame: Frame, camera: CameraModel) -> np.ndarray:
-        """(H, W) bool: pixels of ``frame`` whose return is the robot's own body."""
+    def pose_from_encoders(self) -> None:
+        """The model's joints set to the robot's joint encoders."""
         states = p.getJointStates(self.robot.body_id, self.joints, physicsClientId=self.robot.client)
         for j, state in zip(self.joints, states, strict=True):
             p.resetJointState(self.body, j, state[0], physicsClientId=self.client)
+
+    def world_from_links(self, links: list[int]) -> list[np.ndarray]:
+        """4x4 world poses of the URDF frames of ``links`` at the encoders' posture."""
+        self.pose_from_encoders()
+        out = []
+        for state in p.getLinkStates(self.body, links, computeForwardKinematics=True, physicsClientId=self.client):
+            m = np.eye(4)
+            m[:3, :3] = np.asarray(p.getMatrixFromQuaternion(state[5]), dtype=float).reshape(3, 3)
+            m[:3, 3] = state[4]
+            out.append(m)
+        return out
+
+    def mask(self, frame: Frame, camera: CameraModel) -> np.ndarray:
+        """(H, W) bool: pixels of ``frame`` whose return is the robot's own body."""
+        self.pose_from_encoders()
         w, h = SELF_FILTER_SIZE_PX
         small = CameraModel(w, h, camera.fov_deg, camera.near_m, camera.far_m)
         drawn = capture(self.client, small, frame.world_from_camera, self.renderer).depth_m
@@ -138,9 +173,9 @@ class SensedWorld:
 
     def __init__(self, scenario, robot, priors: tuple[SpeciesPrior, ...], bins, *,
                  clipper: Callable[[np.ndarray, float], None],
-                 colour_tolerance: float = DetectorSettings().colour_tolerance, unknown: str = "free") -> None:
-        if unknown not in ("free", "occupied"):
-            raise ValueError(f"unknown must be 'free' or 'occupied', got {unknown!r}")
+                 colour_tolerance: float = DetectorSettings().colour_tolerance, unknown: str = "hand-only") -> None:
+        if unknown not in UNKNOWN_POLICIES:
+            raise ValueError(f"unknown must be one of {', '.join(UNKNOWN_POLICIES)}, got {unknown!r}")
         self.unknown = unknown
         section = scenario.episode.working_section
         lo, hi = np.asarray(section.min_m, dtype=float), np.asarray(section.max_m, dtype=float)
@@ -160,6 +195,12 @@ class SensedWorld:
         self._clipper = clipper
         self._self_filter = SelfFilter(robot)
         self._world: SensedPlanningWorld | None = None
+        names = {p.getJointInfo(self._self_filter.body, j, physicsClientId=self._self_filter.client)[12].decode(): j
+                 for j in range(p.getNumJoints(self._self_filter.body, physicsClientId=self._self_filter.client))}
+        points = link_interior_points(robot.spec.urdf_path, sorted(BODY_LINKS), BODY_INSET_M, 0.5 * self.map.settings.voxel_m)
+        self._body_links = [names[n] for n in sorted(BODY_LINKS)]
+        self._body_points = [points[n] for n in sorted(BODY_LINKS)]
+        self._body_q: np.ndarray | None = None
 
     starts_unknown = True
     """The map holds nothing before the first look: the episode surveys before the arm moves."""
@@ -221,6 +262,17 @@ class SensedWorld:
         self.map.mark_occupied_ball(point_m, CONTACT_MARK_M)
         log.info("contact marked in the map at %s", np.round(point_m, 3).tolist())
 
+    def body_moved(self) -> None:
+        """Unknown space the arm's body is in now (points ``BODY_INSET_M`` inside its links, posed by its own
+        model from the encoders) is free: the robot has been there. Once a joint moved ``BODY_MOVED_RAD``."""
+        q = self.robot.arm_q()
+        if self._body_q is not None and float(np.max(np.abs(q - self._body_q))) < BODY_MOVED_RAD:
+            return
+        self._body_q = q
+        poses = self._self_filter.world_from_links(self._body_links)
+        self.map.mark_free_unknown(np.concatenate([pts @ T[:3, :3].T + T[:3, 3]
+                                                   for T, pts in zip(poses, self._body_points, strict=True)]))
+
     def blocked(self) -> np.ndarray:
         """The planner's obstacle voxels (see the module docstring)."""
         m = self.map
@@ -243,6 +295,19 @@ class SensedWorld:
             out |= m.region(*self.canopy_box) & m.unknown()
         out &= ~balls
         return out
+
+    def unseen_cells(self) -> tuple[np.ndarray, np.ndarray]:
+        """The keep-out boxes of the "hand-only" policy: (lo, hi) world corners of the unknown canopy space,
+        in cells of ``UNSEEN_CELL_VOXELS`` (none under the other policies)."""
+        if self.unknown != "hand-only":
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        m, k = self.map, UNSEEN_CELL_VOXELS
+        unseen = m.region(*self.canopy_box) & m.unknown()
+        n = np.array(unseen.shape) // k
+        cells = unseen[:n[0] * k, :n[1] * k, :n[2] * k].reshape(n[0], k, n[1], k, n[2], k).sum(axis=(1, 3, 5))
+        lo, hi = boxes(cells * 2 > k ** 3)
+        cell_m = k * m.settings.voxel_m
+        return m.min_m + lo * cell_m, m.min_m + hi * cell_m
 
     # --- the seam's questions -------------------------------------------------------------------------
 
@@ -318,29 +383,63 @@ class SensedPlanningWorld(PlanningWorld):
         p.setPhysicsEngineParameter(contactBreakingThreshold=BULLET_CONTACT_BREAKING_THRESHOLD_M,
                                     physicsClientId=client)
         world = cls(client, robot, twin, clearance_m, sim_body_of, {})
+        world.keep_out_links = ARM_LINKS if model.unknown == "hand-only" else frozenset()
         world.distance_range_m = DEFAULT_DISTANCE_RANGE_M
         world.model = model
         world._built = None
         world._map_bodies: list[int] = []
         world._fruit_bodies: dict[int, int] = {}
+        world._unseen_bodies: list[int] = []
+        world._unseen = None
+        world._unseen_at = None
         world.refresh()
         return world
 
     def refresh(self) -> None:
-        """Rebuild the map boxes and the fruit balls if the map or the fruit tracks changed since."""
+        """Rebuild the map boxes and the fruit balls if the map's evidence or the fruit tracks changed since,
+        and the unseen cells' boxes if those cells changed (the arm carves unknown space as it moves)."""
         model = self.model
-        key = (model.map.version, tuple((i, t.gone, tuple(np.round(t.centre_m, 4))) for i, t in enumerate(model.fruit)))
-        if key == self._built:
-            return
-        client = self.client
-        for body in self._map_bodies + list(self._fruit_bodies.values()):
-            p.removeBody(body, physicsClientId=client)
+        m = model.map
+        key = (m.version, m.carves if model.unknown == "occupied" else 0,
+               tuple((i, t.gone, tuple(np.round(t.centre_m, 4))) for i, t in enumerate(model.fruit)))
+        if key != self._built:
+            self._remove(self._map_bodies + list(self._fruit_bodies.values()))
+            self._map_bodies, self._fruit_bodies = [], {}
+            lo, hi = boxes(model.blocked())
+            v = m.settings.voxel_m
+            self._map_bodies = self._add_boxes(m.min_m + lo * v, m.min_m + hi * v, MAP_OBSTACLE)
+            for i, t in enumerate(model.fruit):
+                if t.gone:
+                    continue
+                shape = p.createCollisionShape(p.GEOM_SPHERE, radius=t.radius_m + self.clearance_m,
+                                               physicsClientId=self.client)
+                body = self._static(self.client, shape, t.centre_m)
+                self._fruit_bodies[i] = body
+                self.sim_body_of[body] = i
+            self._built = key
+            self.refreshes += 1
+            log.debug("sensed planning world: %d map boxes in %d bodies, %d fruit", len(lo), len(self._map_bodies),
+                      len(self._fruit_bodies))
+        if (m.version, m.carves) != self._unseen_at:
+            self._unseen_at = (m.version, m.carves)
+            cells = model.unseen_cells()
+            if self._unseen is None or not all(np.array_equal(a, b) for a, b in zip(cells, self._unseen, strict=True)):
+                self._remove(self._unseen_bodies)
+                self._unseen_bodies = self._add_boxes(*cells, UNSEEN, keep_out=True)
+                self._unseen = cells
+
+    def _remove(self, bodies: list[int]) -> None:
+        for body in bodies:
+            p.removeBody(body, physicsClientId=self.client)
             self.sim_body_of.pop(body, None)
-        self._map_bodies, self._fruit_bodies = [], {}
-        lo, hi = boxes(model.blocked())
-        v = model.map.settings.voxel_m
-        centres = model.map.min_m + (lo + hi) * (0.5 * v)
-        halves = (hi - lo) * (0.5 * v) + self.clearance_m
+
+    def _add_boxes(self, lo_m: np.ndarray, hi_m: np.ndarray, sim_id: int, keep_out: bool = False) -> list[int]:
+        """Boxes with world corners ``lo_m``/``hi_m``, grown by the clearance, as compounds of nearby boxes
+        going by ``sim_id``; ``keep_out``: met only by :attr:`keep_out_links`. The new bodies."""
+        client = self.client
+        bodies = []
+        centres = 0.5 * (lo_m + hi_m)
+        halves = 0.5 * (hi_m - lo_m) + self.clearance_m
         for group in spatial_groups(centres, np.arange(len(centres)), MAX_COMPOUND_CHILDREN):
             if len(group) == 0:
                 continue
@@ -349,16 +448,8 @@ class SensedPlanningWorld(PlanningWorld):
                 shapeTypes=[p.GEOM_BOX] * len(group), halfExtents=halves[group].tolist(),
                 collisionFramePositions=(centres[group] - origin).tolist(), physicsClientId=client)
             body = self._static(client, shape, origin)
-            self._map_bodies.append(body)
-            self.sim_body_of[body] = MAP_OBSTACLE
-        for i, t in enumerate(model.fruit):
-            if t.gone:
-                continue
-            shape = p.createCollisionShape(p.GEOM_SPHERE, radius=t.radius_m + self.clearance_m, physicsClientId=client)
-            body = self._static(client, shape, t.centre_m)
-            self._fruit_bodies[i] = body
-            self.sim_body_of[body] = i
-        self._built = key
-        self.refreshes += 1
-        log.debug("sensed planning world: %d map boxes in %d bodies, %d fruit", len(lo), len(self._map_bodies),
-                  len(self._fruit_bodies))
+            if keep_out:
+                p.setCollisionFilterGroupMask(body, -1, GROUP_KEEP_OUT, MASK_KEEP_OUT, physicsClientId=client)
+            bodies.append(body)
+            self.sim_body_of[body] = sim_id
+        return bodies

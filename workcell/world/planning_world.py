@@ -72,6 +72,9 @@ class PlanningWorld:
     checker can keep speaking in the simulated world's body ids (obstacles, allowed, target).
     """
 
+    keep_out_links: frozenset[str] = frozenset()
+    """Twin links that also meet this world's keep-out bodies (none in a copy of the truth)."""
+
     def __init__(self, client: int, robot: Any, twin_id: int, clearance_m: float, sim_body_of: Mapping[int, int],
                  fruit_spheres: Mapping[int, tuple[int, Any]]) -> None:
         self.client = client
