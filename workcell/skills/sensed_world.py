@@ -97,9 +97,9 @@ BODY_INSET_M = 0.01
 much beyond the link's surface."""
 BODY_MOVED_RAD = 0.02
 """The body's place is taken again once a joint moved this much since the last time."""
-UNSEEN_CELL_VOXELS = 2
-"""Unknown space is boxed for the arm in cells of this many voxels a side (4 cm), a cell counting when
-most of its voxels are unknown: a tenth of the boxes of the voxels themselves."""
+UNSEEN_CELL_VOXELS = 4
+"""Unknown space is boxed for the arm in cells of this many voxels a side (8 cm), a cell counting when
+most of its voxels are unknown: 4 cm cells made five times the boxes and doubled a reach query's time."""
 CLIPPER_REACH_M = 0.06
 """The clipper cuts the stem of the fruit whose centre is this close to the point between the fingers."""
 
