@@ -325,17 +325,19 @@ class Hand:
                 out[where[0]][where[1]] += point[9]
         return out
 
-    def pressed_link_position_m(self) -> np.ndarray | None:
-        """Tactile: the world position (from the encoders) of the hand link whose pad feels the largest
-        force from outside the robot now, None when none feels any."""
+    def pressed_point_m(self) -> np.ndarray | None:
+        """Tactile: where on the hand (world frame) the pad that feels the largest force from outside the
+        robot is pressed now (the force-weighted point of its contacts), None when none feels any."""
         force: dict[int, float] = {}
+        moment: dict[int, np.ndarray] = {}
         for pt in p.getContactPoints(bodyA=self.body_id, physicsClientId=self.client):
             if pt[8] < 0.0 and pt[2] != self.body_id and pt[3] in self.link_indices:
                 force[pt[3]] = force.get(pt[3], 0.0) + pt[9]
+                moment[pt[3]] = moment.get(pt[3], np.zeros(3)) + pt[9] * np.asarray(pt[5], dtype=float)
         if not force:
             return None
         link = max(force, key=force.get)
-        return np.asarray(p.getLinkState(self.body_id, link, physicsClientId=self.client)[4], dtype=float)
+        return moment[link] / max(force[link], 1e-12)
 
     def external_force_n(self) -> np.ndarray:
         """The force (N, world frame) that everything outside the robot exerts on the hand through contact.

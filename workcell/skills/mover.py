@@ -48,7 +48,7 @@ CONTACT_CHECK_EVERY_STEPS = 4
 BACK_OFF_RAD = 0.15
 """After an unexpected contact the arm goes back the way it came, this far (largest joint change)."""
 CONTACT_DEPTH_M = 0.02
-"""The obstacle is marked this far beyond the pad that felt it, against the force."""
+"""The obstacle is marked this far beyond the point of the pad that felt it, against the force."""
 OPEN_HAND_REACH_M = 0.085
 """How far the open, splayed fingers reach in front of the TCP plus a margin: the pre-grasp standoff."""
 TWIST_RAD = np.pi / 2
@@ -290,7 +290,7 @@ class Mover:
                               "stopped and backed off", contact=True)
         force = felt["force"]
         away = force / float(np.linalg.norm(force))
-        where = hand.pressed_link_position_m()
+        where = hand.pressed_point_m()
         if self.on_contact is not None and where is not None:
             self.on_contact(where - CONTACT_DEPTH_M * away)
         self.execute(np.stack([self.current_q(), retraced(path_q, self.current_q(), BACK_OFF_RAD)]), velocity_scale=0.3)
