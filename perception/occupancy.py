@@ -65,10 +65,10 @@ class OccupancyMap:
         self.hits = np.zeros((3, *self.shape), dtype=np.uint16)
         """Per class (OTHER, FOLIAGE, FRUIT), how many rays ended in each voxel."""
         self.version = 0
-        """Counts changes of the evidence: frames, cleared and marked balls."""
+        """Counts changes of the evidence (frames integrated, balls cleared or marked): a planning world
+        rebuilds when it moves."""
         self.carves = 0
         """Counts :meth:`mark_free_unknown` calls that turned unknown voxels free."""
-        """Counts the changes (frames integrated, regions cleared): a planning world rebuilds when it moves."""
 
     # --- fusing frames --------------------------------------------------------------------------------
 

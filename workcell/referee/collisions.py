@@ -49,7 +49,6 @@ class CollisionLog:
         """The fruit being picked: the hand is meant to touch it."""
         self.collisions: list[Collision] = []
         self._open: dict[int, Collision] = {}
-        self._link_names: dict[int, str] = {}
         self._kind: dict[int, tuple[str, str]] = {scene.ground_id: ("ground", "ground")}
         for tree in scene.trees:
             self._kind[tree.wood_body_id] = ("wood", tree.name)
@@ -88,18 +87,11 @@ class CollisionLog:
                 self.collisions.append(c)
             c.end_s = now
             if f > c.peak_force_n or not c.robot_link:
-                c.peak_force_n = max(c.peak_force_n, f)
+                c.peak_force_n = f
                 per_link = link_force[body]
-                c.robot_link = self._link_name(max(per_link, key=per_link.get))
+                c.robot_link = self.scene.robot.tree.link_names[max(per_link, key=per_link.get)]
         for body in [b for b, c in self._open.items() if b not in force and now - c.end_s > GAP_S]:
             del self._open[body]
-
-    def _link_name(self, link: int) -> str:
-        if link not in self._link_names:
-            robot = self.scene.robot.body_id
-            self._link_names[link] = (p.getBodyInfo(robot, physicsClientId=self.scene.client)[0].decode() if link < 0
-                                      else p.getJointInfo(robot, link, physicsClientId=self.scene.client)[12].decode())
-        return self._link_names[link]
 
     def to_json(self) -> list[dict]:
         return [asdict(c) for c in self.collisions]

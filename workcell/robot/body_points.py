@@ -30,31 +30,36 @@ def link_interior_points(urdf_path: str | Path, link_names: Iterable[str], inset
     return out
 
 
+def _axis(half_m: float, pitch_m: float) -> np.ndarray:
+    """Grid coordinates from -half_m on, every pitch_m up to half_m (the centre alone when thinner)."""
+    return np.arange(-half_m, half_m + 1e-9, pitch_m) if half_m >= pitch_m else np.zeros(1)
+
+
 def _primitive_points(geometry, inset_m: float, pitch_m: float) -> np.ndarray:
     if geometry.box is not None:
         half = 0.5 * np.asarray(geometry.box.size, dtype=float) - inset_m
         if np.any(half < 0.0):
             return np.zeros((0, 3))
-        axes = [np.arange(-h, h + 1e-9, pitch_m) if h >= pitch_m else np.zeros(1) for h in half]
+        axes = [_axis(h, pitch_m) for h in half]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
     if geometry.cylinder is not None:
         radius = float(geometry.cylinder.radius) - inset_m
         half = 0.5 * float(geometry.cylinder.length) - inset_m
         if radius < 0.0 or half < 0.0:
             return np.zeros((0, 3))
-        return _disc_stack(radius, np.arange(-half, half + 1e-9, pitch_m) if half >= pitch_m else np.zeros(1), pitch_m)
+        return _disc_stack(radius, _axis(half, pitch_m), pitch_m)
     if geometry.sphere is not None:
         radius = float(geometry.sphere.radius) - inset_m
         if radius < 0.0:
             return np.zeros((0, 3))
-        grid = np.arange(-radius, radius + 1e-9, pitch_m) if radius >= pitch_m else np.zeros(1)
+        grid = _axis(radius, pitch_m)
         pts = np.stack(np.meshgrid(grid, grid, grid, indexing="ij"), axis=-1).reshape(-1, 3)
         return pts[np.linalg.norm(pts, axis=1) <= radius + 1e-9]
     return np.zeros((0, 3))
 
 
 def _disc_stack(radius: float, zs: np.ndarray, pitch_m: float) -> np.ndarray:
-    grid = np.arange(-radius, radius + 1e-9, pitch_m) if radius >= pitch_m else np.zeros(1)
+    grid = _axis(radius, pitch_m)
     xx, yy = np.meshgrid(grid, grid, indexing="ij")
     inside = np.hypot(xx, yy) <= radius + 1e-9
     disc = np.stack([xx[inside], yy[inside]], axis=-1)

@@ -261,10 +261,13 @@ class Mover:
         last = {"qd": None, "over": 0}
 
         def unexpected() -> bool:
-            q, qd, tau = robot.torque_reading()
-            previous, last["qd"] = last["qd"], qd
-            if self.sim.steps % CONTACT_CHECK_EVERY_STEPS or previous is None:
+            phase = self.sim.steps % CONTACT_CHECK_EVERY_STEPS
+            if phase == CONTACT_CHECK_EVERY_STEPS - 1:  # the step before a check: for the acceleration
+                last["qd"] = robot.torque_reading()[1]
+            if phase or last["qd"] is None:
                 return False
+            q, qd, tau = robot.torque_reading()
+            previous, last["qd"] = last["qd"], None
             force = hand.external_force_n() - tare
             if float(np.linalg.norm(force)) > CONTACT_STOP_N:
                 felt["force"] = force
@@ -283,19 +286,18 @@ class Mover:
             force = hand.external_force_n() - tare
             if float(np.linalg.norm(force)) > CONTACT_MARK_MIN_N:  # the hand: the wrist feels it too
                 felt["force"] = force
-        if "force" not in felt:  # on the arm: where along it is not known, so nothing is marked
-            self.execute(np.stack([self.current_q(), retraced(path_q, self.current_q(), BACK_OFF_RAD)]), velocity_scale=0.3)
+        if "force" in felt:  # the hand: marked beyond the pad's pressed point (on the arm, where is not known)
+            force = felt["force"]
+            where = hand.pressed_point_m()
+            away = force / float(np.linalg.norm(force))
+            if self.on_contact is not None and where is not None:
+                self.on_contact(where - CONTACT_DEPTH_M * away)
+            what = f"{np.linalg.norm(force):.0f} N on the wrist"
+        else:
             joint = int(np.argmax(np.abs(felt["torque"]) / limit))
-            return MoveResult(False, f"contact: {felt['torque'][joint]:+.0f} on joint {joint} beyond the arm model; "
-                              "stopped and backed off", contact=True)
-        force = felt["force"]
-        away = force / float(np.linalg.norm(force))
-        where = hand.pressed_point_m()
-        if self.on_contact is not None and where is not None:
-            self.on_contact(where - CONTACT_DEPTH_M * away)
+            what = f"{felt['torque'][joint]:+.0f} on joint {joint} beyond the arm model"
         self.execute(np.stack([self.current_q(), retraced(path_q, self.current_q(), BACK_OFF_RAD)]), velocity_scale=0.3)
-        return MoveResult(False, f"contact: {np.linalg.norm(force):.0f} N on the wrist; stopped and backed off",
-                          contact=True)
+        return MoveResult(False, f"contact: {what}; stopped and backed off", contact=True)
 
     def escape(self, checker: CollisionChecker) -> bool:
         """Out of a start state the planner calls colliding (a brushed spur, a fruit pressed on the hand,

@@ -195,10 +195,8 @@ class SensedWorld:
         self._clipper = clipper
         self._self_filter = SelfFilter(robot)
         self._world: SensedPlanningWorld | None = None
-        names = {p.getJointInfo(self._self_filter.body, j, physicsClientId=self._self_filter.client)[12].decode(): j
-                 for j in range(p.getNumJoints(self._self_filter.body, physicsClientId=self._self_filter.client))}
         points = link_interior_points(robot.spec.urdf_path, sorted(BODY_LINKS), BODY_INSET_M, 0.5 * self.map.settings.voxel_m)
-        self._body_links = [names[n] for n in sorted(BODY_LINKS)]
+        self._body_links = [robot.link_index(n) for n in sorted(BODY_LINKS)]  # the self filter's model has the same
         self._body_points = [points[n] for n in sorted(BODY_LINKS)]
         self._body_q: np.ndarray | None = None
 
