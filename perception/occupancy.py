@@ -152,16 +152,24 @@ class OccupancyMap:
         self.carves += 1
         return True
 
-    def mark_occupied_ball(self, centre_m, radius_m: float) -> None:
+    def mark_occupied_ball(self, centre_m, radius_m: float,
+                           outside: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
         """Mark the voxels within ``radius_m`` of ``centre_m`` occupied, as hard as hits can make them:
-        something the robot felt there (a contact) and no camera saw."""
+        something the robot felt there (a contact) and no camera saw. ``outside``: (lo, hi) world boxes,
+        each (N, 3), whose voxels (by centre) are left as they are. Whether any voxel was marked."""
         idx = self.ball_indices(centre_m, radius_m)
+        if idx is not None and outside is not None:
+            centres = self.min_m + (np.stack(idx, axis=-1) + 0.5) * self.settings.voxel_m
+            lo, hi = (np.asarray(a, dtype=float).reshape(-1, 1, 3) for a in outside)
+            keep = ~np.any(np.all((centres >= lo) & (centres <= hi), axis=-1), axis=0)
+            idx = tuple(i[keep] for i in idx) if np.any(keep) else None
         if idx is None:
-            return
+            return False
         self.log_odds[idx] = self.settings.clamp_max
         self.observed[idx] = True
         self.hits[(OTHER, *idx)] = np.maximum(self.hits[(OTHER, *idx)], 1)
         self.version += 1
+        return True
 
     # --- reading it -----------------------------------------------------------------------------------
 

@@ -129,3 +129,14 @@ def test_space_the_body_was_in_turns_free_but_seen_evidence_stays():
     assert (occupancy.version, occupancy.carves) == (version, carves + 1)  # the evidence is the same
     assert not occupancy.mark_free_unknown(behind[None])  # nothing new: the planner's world is not rebuilt
     assert occupancy.carves == carves + 1
+
+
+def test_a_felt_contact_marks_its_ball_but_not_inside_the_boxes_left_out():
+    occupancy = _map()
+    centre = np.array([1.0, 0.0, 1.0])
+    keep_lo, keep_hi = np.array([[1.0, -0.1, 0.9]]), np.array([[1.1, 0.1, 1.1]])  # the ball's +x half
+    assert occupancy.mark_occupied_ball(centre, 0.03, outside=(keep_lo, keep_hi))
+    assert occupancy.state_at(np.stack([centre - [0.02, 0, 0], centre + [0.02, 0, 0]])).tolist() == [2, 0]
+    version = occupancy.version
+    assert not occupancy.mark_occupied_ball(centre + [0.05, 0, 0], 0.03, outside=(keep_lo, keep_hi))
+    assert occupancy.version == version

@@ -191,3 +191,27 @@ def test_space_the_arm_has_been_in_is_no_longer_unknown(sensed_episode):
     model._body_q = None
     model.body_moved()
     assert len(inside) > 1000 and not np.any(model.map.state_at(inside) == 0)
+
+
+@pytest.mark.slow
+def test_a_contact_at_the_robots_own_bins_marks_nothing_and_one_in_the_canopy_marks_wood(sensed_episode):
+    """What the hand meets in a rack bin (a fruit it put there) is not wood: a mark there reached the
+    carriage and put every later plan's start in collision. The trip: the same contact in the canopy."""
+    from workcell.world.bins import RackBin
+
+    model = sensed_episode.world_model
+    m = model.map
+    saved = (m.log_odds.copy(), m.observed.copy(), m.hits.copy(), m.version)
+    try:
+        rack = [b for b in sensed_episode.scene.bins if isinstance(b, RackBin)]
+        assert rack
+        for b in rack:
+            model.mark_contact(b.position_m + np.array([0.0, 0.0, 0.04]))
+        assert m.version == saved[3]
+        section = sensed_episode.scenario.episode.working_section
+        centre = 0.5 * (np.asarray(section.min_m) + np.asarray(section.max_m))
+        model.mark_contact(centre)
+        assert m.version == saved[3] + 1 and m.state_at(centre[None])[0] == 2
+    finally:
+        m.log_odds[:], m.observed[:], m.hits[:] = saved[:3]
+        m.version = saved[3]

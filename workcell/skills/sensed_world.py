@@ -80,6 +80,10 @@ SELF_FILTER_SIZE_PX = (320, 240)
 SELF_FILTER_GROW_PX = 4
 CONTACT_MARK_M = 0.03
 """An unexpected contact marks the map occupied within this of where it was felt."""
+MARK_OFF_PLATFORM_M = 0.05
+"""A contact mark leaves out voxels this close to the robot's platform (mast, carriage, rack bins): what
+the hand meets there is the robot's own or a fruit it put in a bin, and a mark on the carriage put every
+later plan's start in collision."""
 MAP_OBSTACLE = -10
 """The id the planning world's map boxes go by (fruit go by their track index, 0 and up)."""
 GROUND = -11
@@ -137,6 +141,22 @@ class SelfFilter:
         states = p.getJointStates(self.robot.body_id, self.joints, physicsClientId=self.robot.client)
         for j, state in zip(self.joints, states, strict=True):
             p.resetJointState(self.body, j, state[0], physicsClientId=self.client)
+
+    def platform_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) world AABBs, each (N, 3), of the links no revolute joint moves (the base, the mast, the
+        carriage and the rack bins on it), at the encoders' posture."""
+        if not hasattr(self, "_platform"):
+            parent, moved = {}, {-1: False}
+            for j in self.joints:
+                info = p.getJointInfo(self.body, j, physicsClientId=self.client)
+                parent[j] = (info[16], info[2] == p.JOINT_REVOLUTE)
+            for j in self.joints:  # parents come first in a URDF body's link order
+                up, revolute = parent[j]
+                moved[j] = moved[up] or revolute
+            self._platform = [j for j, m in moved.items() if not m]
+        self.pose_from_encoders()
+        aabbs = [p.getAABB(self.body, j, physicsClientId=self.client) for j in self._platform]
+        return np.array([a[0] for a in aabbs], dtype=float), np.array([a[1] for a in aabbs], dtype=float)
 
     def world_from_links(self, links: list[int]) -> list[np.ndarray]:
         """4x4 world poses of the URDF frames of ``links`` at the encoders' posture."""
@@ -256,9 +276,13 @@ class SensedWorld:
         self.map.clear_ball(t.centre_m, t.radius_m + FRUIT_CARVE_MARGIN_M)
 
     def mark_contact(self, point_m: np.ndarray) -> None:
-        """The hand met something at ``point_m`` the map did not hold: it is wood now (``CONTACT_MARK_M``)."""
-        self.map.mark_occupied_ball(point_m, CONTACT_MARK_M)
-        log.info("contact marked in the map at %s", np.round(point_m, 3).tolist())
+        """The hand met something at ``point_m`` the map did not hold: it is wood now (``CONTACT_MARK_M``),
+        except near the robot's own platform (``MARK_OFF_PLATFORM_M``)."""
+        lo, hi = self._self_filter.platform_boxes()
+        if self.map.mark_occupied_ball(point_m, CONTACT_MARK_M, outside=(lo - MARK_OFF_PLATFORM_M, hi + MARK_OFF_PLATFORM_M)):
+            log.info("contact marked in the map at %s", np.round(point_m, 3).tolist())
+        else:
+            log.info("contact at %s not marked: at the robot's platform", np.round(point_m, 3).tolist())
 
     def body_moved(self) -> None:
         """Unknown space the arm's body is in now (points ``BODY_INSET_M`` inside its links, posed by its own
