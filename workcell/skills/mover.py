@@ -44,7 +44,9 @@ UR's e-Series arms do)."""
 CONTACT_MARK_MIN_N = 5.0
 """A stop on the joint torques is the hand's contact (marked at the pad) when the wrist feels this much."""
 CONTACT_CHECK_EVERY_STEPS = 4
-"""The guard reads the sensor at 60 Hz (every 4th step of 240 Hz)."""
+"""The guard reads the joint torques at 60 Hz (every 4th step of 240 Hz), the wrist's force sensor every
+step (a wrist F/T sensor streams at 500 Hz on a UR e-Series; read every 4th step, a hand meeting wood at
+speed pressed past 20 N before the stop)."""
 BACK_OFF_RAD = 0.15
 """After an unexpected contact the arm goes back the way it came, this far (largest joint change)."""
 CONTACT_DEPTH_M = 0.02
@@ -261,6 +263,10 @@ class Mover:
         last = {"qd": None, "over": 0}
 
         def unexpected() -> bool:
+            force = hand.external_force_n() - tare
+            if float(np.linalg.norm(force)) > CONTACT_STOP_N:
+                felt["force"] = force
+                return True
             phase = self.sim.steps % CONTACT_CHECK_EVERY_STEPS
             if phase == CONTACT_CHECK_EVERY_STEPS - 1:  # the step before a check: for the acceleration
                 last["qd"] = robot.torque_reading()[1]
@@ -268,10 +274,6 @@ class Mover:
                 return False
             q, qd, tau = robot.torque_reading()
             previous, last["qd"] = last["qd"], None
-            force = hand.external_force_n() - tare
-            if float(np.linalg.norm(force)) > CONTACT_STOP_N:
-                felt["force"] = force
-                return True
             residual = tau - robot.model_torques(q, qd, (qd - previous) / self.sim.time_step_s)
             last["over"] = last["over"] + 1 if np.any(np.abs(residual) > limit) else 0
             if last["over"] >= 2:
