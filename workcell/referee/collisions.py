@@ -4,7 +4,8 @@ being picked, the ground, a ground bin (and rigid leaves, where a scenario makes
 A collision is one run of contact between the robot and one body: it starts at the first penetrating
 contact and ends when the two have been apart for ``GAP_S``. Its record gives the kind of body, the
 peak normal force (summed over the contact points of one step), the stage of the pick it happened in
-and when. Checked every ``every_steps`` physics steps, from the simulator's contact list (truth: this
+and when. Checked every ``every_steps`` physics steps (every step by default: the wrist guard stops a
+move within one step, and a log read every other step missed such peaks), from the simulator's contact list (truth: this
 is scoring, not sensing; the robot feels its own contacts through the wrist sensor and the pads).
 """
 
@@ -41,7 +42,7 @@ class Collision:
 class CollisionLog:
     """A simulation hook collecting :class:`Collision` records (see the module docstring)."""
 
-    def __init__(self, scene: Scene, stage_now: Callable[[], str], every_steps: int = 2) -> None:
+    def __init__(self, scene: Scene, stage_now: Callable[[], str], every_steps: int = 1) -> None:
         self.scene = scene
         self.stage_now = stage_now
         self.every_steps = every_steps
