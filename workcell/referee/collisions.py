@@ -5,8 +5,9 @@ A collision is one run of contact between the robot and one body: it starts at t
 contact and ends when the two have been apart for ``GAP_S``. Its record gives the kind of body, the
 peak normal force (summed over the contact points of one step), the stage of the pick it happened in
 and when. Checked every ``every_steps`` physics steps (every step by default: the wrist guard stops a
-move within one step, and a log read every other step missed such peaks), from the simulator's contact list (truth: this
-is scoring, not sensing; the robot feels its own contacts through the wrist sensor and the pads).
+move within one step, and a log read every other step missed such peaks), from the simulator's contact
+list (truth: this is scoring, not sensing; the robot feels its own contacts through the wrist sensor and
+the pads).
 """
 
 from __future__ import annotations

@@ -45,8 +45,7 @@ CONTACT_MARK_MIN_N = 5.0
 """A stop on the joint torques is the hand's contact (marked at the pad) when the wrist feels this much."""
 CONTACT_CHECK_EVERY_STEPS = 4
 """The guard reads the joint torques at 60 Hz (every 4th step of 240 Hz), the wrist's force sensor every
-step (a wrist F/T sensor streams at 500 Hz on a UR e-Series; read every 4th step, a hand meeting wood at
-speed pressed past 20 N before the stop)."""
+step (a UR e-Series streams its wrist F/T sensor at 500 Hz)."""
 BACK_OFF_RAD = 0.15
 """After an unexpected contact the arm goes back the way it came, this far (largest joint change)."""
 CONTACT_DEPTH_M = 0.02

@@ -135,6 +135,10 @@ class SelfFilter:
         self.body = load_twin(self.client, robot.spec.urdf_path, pos, orn, merge_fixed_links=False)
         self.joints = list(range(p.getNumJoints(robot.body_id, physicsClientId=robot.client)))
         self.renderer = tiny_renderer(self.client)
+        tree = robot.tree  # the model is the same URDF, links unmerged: the same link indices
+        self.platform_links = [link for link in tree.links
+                               if all(tree.joint_types[j] != p.JOINT_REVOLUTE for j in tree.path_to_base(link))]
+        """The links no revolute joint moves: the base, the mast, the carriage and the rack bins on it."""
 
     def pose_from_encoders(self) -> None:
         """The model's joints set to the robot's joint encoders."""
@@ -143,19 +147,9 @@ class SelfFilter:
             p.resetJointState(self.body, j, state[0], physicsClientId=self.client)
 
     def platform_boxes(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) world AABBs, each (N, 3), of the links no revolute joint moves (the base, the mast, the
-        carriage and the rack bins on it), at the encoders' posture."""
-        if not hasattr(self, "_platform"):
-            parent, moved = {}, {-1: False}
-            for j in self.joints:
-                info = p.getJointInfo(self.body, j, physicsClientId=self.client)
-                parent[j] = (info[16], info[2] == p.JOINT_REVOLUTE)
-            for j in self.joints:  # parents come first in a URDF body's link order
-                up, revolute = parent[j]
-                moved[j] = moved[up] or revolute
-            self._platform = [j for j, m in moved.items() if not m]
+        """(lo, hi) world AABBs, each (N, 3), of :attr:`platform_links` at the encoders' posture."""
         self.pose_from_encoders()
-        aabbs = [p.getAABB(self.body, j, physicsClientId=self.client) for j in self._platform]
+        aabbs = [p.getAABB(self.body, j, physicsClientId=self.client) for j in self.platform_links]
         return np.array([a[0] for a in aabbs], dtype=float), np.array([a[1] for a in aabbs], dtype=float)
 
     def world_from_links(self, links: list[int]) -> list[np.ndarray]:
