@@ -46,6 +46,11 @@ may not. pybullet pairs two bodies when either one's group is in the other's mas
 nothing but that second group."""
 GROUP_TWIN_KEEP_OUT = 1 << 8
 MASK_KEEP_OUT = GROUP_TWIN_KEEP_OUT
+GROUP_LEAVES_KEEP_OUT = 1 << 9
+"""The same for a second set of links (``leaves_keep_out_links``, carrying GROUP_TWIN_LEAVES): a sensed
+world's leaves, which may hide the wood they grow on, kept from the arm's long links."""
+GROUP_TWIN_LEAVES = 1 << 10
+MASK_LEAVES_KEEP_OUT = GROUP_TWIN_LEAVES
 MASK_OBSTACLE = GROUP_TWIN_MOVING | GROUP_ATTACHED | 1  # 1: pybullet's default group (rays)
 MASK_TWIN_MOVING = GROUP_OBSTACLE | GROUP_TWIN_MOVING | GROUP_TWIN_BASE
 MASK_TWIN_BASE = GROUP_TWIN_MOVING
@@ -61,6 +66,8 @@ class PlanningWorldLike(Protocol):
     sim_body_of: dict[int, int]
     keep_out_links: frozenset[str]
     """Twin links that also meet the world's GROUP_KEEP_OUT bodies (empty: none are)."""
+    leaves_keep_out_links: frozenset[str]
+    """Twin links that also meet the world's GROUP_LEAVES_KEEP_OUT bodies (empty: none are)."""
 
     def refresh(self) -> None: ...
 

@@ -49,6 +49,7 @@ from planning.checker_model import (
     GROUP_ATTACHED,
     GROUP_TWIN_BASE,
     GROUP_TWIN_KEEP_OUT,
+    GROUP_TWIN_LEAVES,
     GROUP_TWIN_MOVING,
     MASK_ATTACHED,
     MASK_TWIN_BASE,
@@ -209,9 +210,11 @@ class CollisionChecker(CheckerBase):
                                         physicsClientId=client)
         if world is not None:
             keep_out = getattr(world, "keep_out_links", frozenset())
+            leaves = getattr(world, "leaves_keep_out_links", frozenset())
             for link, name in self._link_names.items():
                 fixed = self.rigid_root(link) == -1
-                group = GROUP_TWIN_BASE if fixed else GROUP_TWIN_MOVING | (GROUP_TWIN_KEEP_OUT if name in keep_out else 0)
+                group = GROUP_TWIN_BASE if fixed else (GROUP_TWIN_MOVING | (GROUP_TWIN_KEEP_OUT if name in keep_out else 0)
+                                                       | (GROUP_TWIN_LEAVES if name in leaves else 0))
                 p.setCollisionFilterGroupMask(self.twin_id, link, group, MASK_TWIN_BASE if fixed else MASK_TWIN_MOVING,
                                               physicsClientId=client)
         self._attached_id: int | None = None

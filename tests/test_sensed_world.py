@@ -156,14 +156,19 @@ def test_a_sensed_episode_gives_the_same_json_for_the_same_seed(tmp_path):
 
 
 @pytest.mark.slow
-def test_unknown_canopy_space_keeps_the_arm_out_and_lets_the_hand_in(sensed_episode):
-    """The "hand-only" policy's keep-out boxes meet the arm behind the wrist and never the hand: a box of
-    them around the whole robot is met by arm links only (and by some: the trip)."""
-    from workcell.skills.sensed_world import ARM_LINKS, UNSEEN
+@pytest.mark.parametrize("space", ["unknown", "leaves"])
+def test_unknown_canopy_space_and_leaves_keep_the_arm_out_and_let_the_hand_in(sensed_episode, space):
+    """The "hand-only" policy's keep-out boxes meet the arm behind the wrist (for leaves: its long links)
+    and never the hand: a box of them around the whole robot is met by those links only (and by some:
+    the trip)."""
+    from planning.checker_model import GROUP_KEEP_OUT, GROUP_LEAVES_KEEP_OUT
+    from workcell.skills.sensed_world import ARM_LINKS, LEAVES_KEEP_OUT_LINKS, UNSEEN
 
     model = sensed_episode.world_model
-    lo, hi = model.unseen_cells()
-    assert len(lo) > 100  # after the survey, most of the canopy's inside is unknown
+    lo, hi = model.unseen_cells() if space == "unknown" else model.leaf_boxes()
+    assert len(lo) > 100  # after the survey, most of the canopy's inside is unknown, and its face leaves
+    group, links_of_group = ((GROUP_KEEP_OUT, ARM_LINKS) if space == "unknown"
+                             else (GROUP_LEAVES_KEEP_OUT, LEAVES_KEEP_OUT_LINKS))
     world = model.planning_world()
     mover = sensed_episode.mover
     q = mover.current_q()
@@ -173,14 +178,14 @@ def test_unknown_canopy_space_keeps_the_arm_out_and_lets_the_hand_in(sensed_epis
     finally:
         checker.close()
     tcp = sensed_episode.robot.tcp_pose().position_m
-    world._unseen_bodies += world._add_boxes((tcp - 2.0)[None], (tcp + 2.0)[None], UNSEEN, keep_out=True)
+    world._unseen_bodies += world._add_boxes((tcp - 2.0)[None], (tcp + 2.0)[None], UNSEEN, keep_out=group)
     checker = mover.checker()
     try:
         links = {link for link, other in checker.contacts(q) if other == UNSEEN}
     finally:
         checker.close()
         world._unseen = world._unseen_at = None  # rebuilt without the test's box at the next check
-    assert links and links <= ARM_LINKS, links
+    assert links and links <= links_of_group, links
 
 
 @pytest.mark.slow
@@ -380,27 +385,52 @@ def test_a_reach_for_an_open_line_never_moves_to_a_line_found_blocked():
     """The retry after a line the look blocked asks ``to_pre_grasp`` for open lines only: handed the
     approach whose line the first reach found blocked, it tries only other postures whose line is open
     (none of its tries is the blocked one). The trip: without ``open_only`` the blocked line is tried."""
+    from workcell.skills.motion import command
     from workcell.skills.mover import candidate_approaches
-    from workcell.skills.reach import to_pre_grasp
+    from workcell.skills.reach import TRAVEL_CONFIGURATION, approach_is_open, target_allowance, to_pre_grasp
 
-    with Episode(str(SMALL), 3, world_model="sensed") as episode:
+    for seed in (3, 1, 2, 4, 5):  # the first seed whose first fruit has an open line and a blocked one
+        episode = Episode(str(SMALL), seed, world_model="sensed")
         episode.reset()
         target = episode.next_target()
-        assert target is not None
-        m = target.percept.measurement
-        centre = np.asarray(m.centre_world_m, dtype=float)
-        episode.world_model.focus(centre)
-        fruit_body = episode.world_model.target_body_at(centre)
-        configuration = target.ranking.configurations[0]
-        approaches = candidate_approaches(centre, m.diameter_m / 2, m.free_directions)
-        move, lines = to_pre_grasp(episode.skills, target, approaches, [configuration], fruit_body)
-        assert move is not None and move.ok and lines, "seed 3's first fruit has an open line and a blocked one"
-        blocked_a, blocked_q = lines[0]
+        if target is not None:
+            m = target.percept.measurement
+            centre = np.asarray(m.centre_world_m, dtype=float)
+            episode.world_model.focus(centre)
+            fruit_body = episode.world_model.target_body_at(centre)
+            configuration = target.ranking.configurations[0]
+            approaches = candidate_approaches(centre, m.diameter_m / 2, m.free_directions)
+            for k in range(min(len(approaches), 6)):  # each of the first directions tried first in turn
+                q_from = episode.mover.current_q()
+                move, lines = to_pre_grasp(episode.skills, target, approaches[k:] + approaches[:k], [configuration],
+                                           fruit_body)
+                if move is not None and move.ok and lines:
+                    break
+            if move is not None and move.ok and lines:
+                break
+        episode.close()
+    else:
+        pytest.fail("no first fruit of seeds 1-5 has an open line and a blocked one")
+    try:
+        blocked_a = lines[0][0]
+        allowance = target_allowance(fruit_body, centre, m.diameter_m / 2)
 
-        def tried_blocked(tried) -> bool:
-            return any(a is blocked_a and np.allclose(q, blocked_q, atol=1e-6) for a, q in tried)
+        def line_open(a, q) -> bool:  # in the map as it is now, checked as to_pre_grasp checks it
+            checker = episode.mover.checker(allowed=episode.world_model.fruit_touching_robot())
+            checker.set_hand_q(episode.hand.preshape_q(TRAVEL_CONFIGURATION))
+            try:
+                return approach_is_open(episode.skills, checker, q, configuration, centre, m.diameter_m, a, allowance)
+            finally:
+                checker.close()
 
-        _, tried = to_pre_grasp(episode.skills, target, [blocked_a], [configuration], fruit_body, open_only=True)
-        assert not tried_blocked(tried)
-        _, tried = to_pre_grasp(episode.skills, target, [blocked_a], [configuration], fruit_body)
-        assert tried_blocked(tried)
+        def from_where_it_was_found(**kw):  # the arm back where the blocked line was found from
+            episode.robot.set_arm_q(q_from)
+            command(episode.robot, q_from, np.zeros_like(q_from))
+            episode.skills.settle(0.2)
+            return to_pre_grasp(episode.skills, target, [blocked_a], [configuration], fruit_body, **kw)[1]
+
+        assert all(line_open(a, q) for a, q in from_where_it_was_found(open_only=True))
+        assert not all(line_open(a, q) for a, q in from_where_it_was_found())
+    finally:
+        episode.close()
+

@@ -56,7 +56,7 @@ from perception.free_space import FreeSpaceSettings
 from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, OccupancySettings, boxes, rays_of
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
-from planning.checker_model import GROUP_KEEP_OUT, MASK_KEEP_OUT
+from planning.checker_model import GROUP_KEEP_OUT, GROUP_LEAVES_KEEP_OUT, MASK_KEEP_OUT, MASK_LEAVES_KEEP_OUT
 from planning.pybullet_checker import base_link_frame, load_twin
 from workcell.robot.body_points import link_interior_points
 from workcell.skills.sensing import Survey
@@ -100,6 +100,9 @@ UNSEEN = -13
 UNKNOWN_POLICIES = ("hand-only", "free", "occupied")
 ARM_LINKS = frozenset({"shoulder_link", "upper_arm_link", "forearm_link", "wrist_1_link", "wrist_2_link"})
 """The arm behind the wrist: kept out of unknown canopy space by the "hand-only" policy."""
+LEAVES_KEEP_OUT_LINKS = frozenset({"shoulder_link", "upper_arm_link", "forearm_link"})
+"""The arm's long links: also kept out of voxels whose hits are leaves by "hand-only" (a leaf cluster hides
+the wood it grows on; the wrists, near the hand, may pass them)."""
 BODY_LINKS = ARM_LINKS | {"wrist_3_link", "palm"}
 """Links whose place marks unknown space free as the robot moves (:meth:`SensedWorld.body_moved`): the
 fingers are too thin for a point a voxel inside them."""
@@ -111,6 +114,9 @@ BODY_MOVED_RAD = 0.02
 UNSEEN_CELL_VOXELS = 4
 """Unknown space is boxed for the arm in cells of this many voxels a side (8 cm), a cell counting when
 most of its voxels are unknown: 4 cm cells made five times the boxes and doubled a reach query's time."""
+LEAF_CELL_VOXELS = 2
+"""Leaves are boxed for the arm's long links in cells of this many voxels a side (4 cm), a cell counting when
+any of its voxels is a leaf's: voxel by voxel made six times the map's own boxes and doubled planning time."""
 HAND_UNSEEN_M = 0.25
 """Under "hand-only" the hand may enter unknown cells this close to the focused fruit or to the hand's place
 when the focus was set (the pre-grasp pose, the approach and the way out); farther ones it avoids too."""
@@ -446,6 +452,18 @@ class SensedWorld:
 
         return world(*boxes(cells & near)), world(*boxes(cells & ~near))
 
+    def leaf_boxes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) world corners of boxes covering the canopy's voxels whose hits are foliage, which
+        ``LEAVES_KEEP_OUT_LINKS`` avoid under "hand-only" (none otherwise, or where leaves collide)."""
+        m, k = self.map, LEAF_CELL_VOXELS
+        if self.unknown != "hand-only" or not self.foliage_pushable:
+            return np.zeros((0, 3)), np.zeros((0, 3))
+        leaves = m.region(*self.canopy_box) & m.occupied() & (m.majority_class() == FOLIAGE)
+        n = np.array(leaves.shape) // k
+        cells = leaves[:n[0] * k, :n[1] * k, :n[2] * k].reshape(n[0], k, n[1], k, n[2], k).any(axis=(1, 3, 5))
+        lo, hi = boxes(cells)
+        return m.min_m + lo * k * m.settings.voxel_m, m.min_m + hi * k * m.settings.voxel_m
+
     # --- the seam's questions -------------------------------------------------------------------------
 
     def fruit_id_at(self, centre_m: np.ndarray) -> int | None:
@@ -521,6 +539,7 @@ class SensedPlanningWorld(PlanningWorld):
                                     physicsClientId=client)
         world = cls(client, robot, twin, clearance_m, sim_body_of, {})
         world.keep_out_links = ARM_LINKS if model.unknown == "hand-only" else frozenset()
+        world.leaves_keep_out_links = LEAVES_KEEP_OUT_LINKS if model.unknown == "hand-only" else frozenset()
         world.distance_range_m = DEFAULT_DISTANCE_RANGE_M
         world.model = model
         world._built = None
@@ -560,11 +579,12 @@ class SensedPlanningWorld(PlanningWorld):
         zone = None if model.hand_zone_m is None else model.hand_zone_m.tobytes()
         if (m.version, m.carves, zone) != self._unseen_at:
             self._unseen_at = (m.version, m.carves, zone)
-            cells = model.unseen_cells() + model.unseen_cells(hand=True)
+            cells = model.unseen_cells() + model.unseen_cells(hand=True) + model.leaf_boxes()
             if self._unseen is None or not all(np.array_equal(a, b) for a, b in zip(cells, self._unseen, strict=True)):
                 self._remove(self._unseen_bodies)
-                self._unseen_bodies = (self._add_boxes(*cells[:2], UNSEEN, keep_out=True)
-                                       + self._add_boxes(*cells[2:], UNSEEN))
+                self._unseen_bodies = (self._add_boxes(*cells[:2], UNSEEN, keep_out=GROUP_KEEP_OUT)
+                                       + self._add_boxes(*cells[2:4], UNSEEN)
+                                       + self._add_boxes(*cells[4:], UNSEEN, keep_out=GROUP_LEAVES_KEEP_OUT))
                 self._unseen = cells
 
     def _remove(self, bodies: list[int]) -> None:
@@ -572,9 +592,10 @@ class SensedPlanningWorld(PlanningWorld):
             p.removeBody(body, physicsClientId=self.client)
             self.sim_body_of.pop(body, None)
 
-    def _add_boxes(self, lo_m: np.ndarray, hi_m: np.ndarray, sim_id: int, keep_out: bool = False) -> list[int]:
+    def _add_boxes(self, lo_m: np.ndarray, hi_m: np.ndarray, sim_id: int, keep_out: int = 0) -> list[int]:
         """Boxes with world corners ``lo_m``/``hi_m``, grown by the clearance, as compounds of nearby boxes
-        going by ``sim_id``; ``keep_out``: met only by :attr:`keep_out_links`. The new bodies."""
+        going by ``sim_id``; ``keep_out``: a keep-out group (met only by :attr:`keep_out_links`, or for
+        GROUP_LEAVES_KEEP_OUT :attr:`leaves_keep_out_links`), 0 for none. The new bodies."""
         client = self.client
         bodies = []
         centres = 0.5 * (lo_m + hi_m)
@@ -588,7 +609,8 @@ class SensedPlanningWorld(PlanningWorld):
                 collisionFramePositions=(centres[group] - origin).tolist(), physicsClientId=client)
             body = self._static(client, shape, origin)
             if keep_out:
-                p.setCollisionFilterGroupMask(body, -1, GROUP_KEEP_OUT, MASK_KEEP_OUT, physicsClientId=client)
+                mask = MASK_KEEP_OUT if keep_out == GROUP_KEEP_OUT else MASK_LEAVES_KEEP_OUT
+                p.setCollisionFilterGroupMask(body, -1, keep_out, mask, physicsClientId=client)
             bodies.append(body)
             self.sim_body_of[body] = sim_id
         return bodies

@@ -74,6 +74,8 @@ class PlanningWorld:
 
     keep_out_links: frozenset[str] = frozenset()
     """Twin links that also meet this world's keep-out bodies (none in a copy of the truth)."""
+    leaves_keep_out_links: frozenset[str] = frozenset()
+    """Twin links that also meet this world's leaf keep-out bodies (none in a copy of the truth)."""
 
     def __init__(self, client: int, robot: Any, twin_id: int, clearance_m: float, sim_body_of: Mapping[int, int],
                  fruit_spheres: Mapping[int, tuple[int, Any]]) -> None:
