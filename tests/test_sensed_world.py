@@ -434,3 +434,33 @@ def test_a_reach_for_an_open_line_never_moves_to_a_line_found_blocked():
     finally:
         episode.close()
 
+
+@pytest.mark.slow
+@pytest.mark.parametrize("way_out", [True, False])
+def test_a_place_with_no_plan_from_the_pull_goes_out_the_way_it_came_and_plans_again(way_out):
+    """Where no plan to the bin starts from the end of the pull (the planner's budget ran out, as among
+    branches it does), the hand goes PLACE_RETREAT_M out along its approach and plans from there. The
+    trip: without a way out it plans only from where it is."""
+    from planning.results import PlanFailure
+    from workcell.skills.grasp import PLACE_RETREAT_M, place
+    from workcell.skills.mover import MoveResult
+
+    with Episode(str(SMALL), 3, world_model="sensed") as episode:  # the arm at its clear start posture
+        mover = episode.mover
+        start = episode.robot.tcp_pose().position_m
+        out = np.array([0.0, 0.0, -1.0])  # the way that is free from there
+        planned_from = []
+
+        def plan_to(checker, goal_q, escape=True, guard=True):
+            planned_from.append(episode.robot.tcp_pose().position_m)
+            return MoveResult(False, "plan:timeout: the test's", failure=PlanFailure.TIMEOUT)
+
+        mover.plan_to = plan_to
+        grade = episode.scenario.grading.grades[0].label
+        moved = place(episode.skills, grade, None, np.array([0.0, 0.0, 0.05]), 0.035,
+                      out_world=out if way_out else None)
+        assert not moved.ok and planned_from
+        here = planned_from[:-1] if way_out else planned_from
+        assert all(np.linalg.norm(q - start) < 0.005 for q in here)
+        if way_out:
+            assert np.linalg.norm(planned_from[-1] - (start + PLACE_RETREAT_M * out)) < 0.01

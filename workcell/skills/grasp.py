@@ -42,6 +42,9 @@ TWIST_CHECK_STEP_M = 0.004
 """The twisting pull is checked at states between which no point of the robot moves further than this
 (``planning.recheck_path`` with the checker's lever arms; the wrist camera, 8.2 cm off the axis, is
 such a point)."""
+PLACE_RETREAT_M = 0.12
+"""Where no plan to the bin starts from the end of the pull, the hand first goes this much farther out
+along its approach (the way it came in is the way it knows)."""
 PULL_CLEARANCE_M = 0.002
 """Where every detaching pull is blocked at the planning clearance, the pulls are tried keeping only this
 much from the real wood and fruit (checked at 12 waypoints, not 6)."""
@@ -114,7 +117,7 @@ def grasp_and_place(ctx: SkillContext, target: Target, configuration: int) -> At
     record.grade_assigned = grade
     target.mark(Stage.DETACH, sim.sim_time_s)
     fruit_in_tcp = grasp.rotation().T @ (centre - grasp.position_m)  # where the hand holds the fruit
-    placed = place(ctx, grade, fruit_body, fruit_in_tcp, radius)
+    placed = place(ctx, grade, fruit_body, fruit_in_tcp, radius, out_world=-np.asarray(chosen.approach_world))
     target.mark(Stage.PLACE, sim.sim_time_s)
     if not placed.ok:
         let_go(ctx, fruit_body)  # it drops here; wedged in the hand, the next grasp closed on it
@@ -159,8 +162,10 @@ def pull_path(ctx: SkillContext, grasp: TcpPose, approach_world: np.ndarray, all
 
 
 def place(ctx: SkillContext, grade: str, fruit_body: int | None, fruit_in_tcp: np.ndarray,
-          radius_m: float) -> MoveResult:
-    """Carry the held fruit over the bin of ``grade`` and let go (``RELEASE_S`` for the fingers to open)."""
+          radius_m: float, out_world: np.ndarray | None = None) -> MoveResult:
+    """Carry the held fruit over the bin of ``grade`` and let go (``RELEASE_S`` for the fingers to open).
+    ``out_world``: the way out of the canopy (back along the approach), taken ``PLACE_RETREAT_M`` when no
+    plan to the bin was found from where the pull ended."""
     mover = ctx.mover
     bin_ = ctx.bin_for_grade(grade)
     point = bin_.drop_point_m(0.12)
@@ -186,18 +191,28 @@ def place(ctx: SkillContext, grade: str, fruit_body: int | None, fruit_in_tcp: n
             if q_goal is None:
                 return MoveResult(False, f"no collision-free posture over bin {grade} at lift {lift:.2f} m")
             ctx.bin_q[grade] = q_goal[1:].copy()
+        # The posture over the bin does not depend on the lift: the same arm joints at other lift
+        # heights are other goals for the way out of the canopy (opening the hand there drops it).
+        goals = [q_goal]
+        with checker.session():
+            for offset in lift_offsets_m(span_m=0.3, step_m=0.1)[1:]:
+                q = q_goal.copy()
+                q[0] = lift + offset
+                if checker.lower[0] <= q[0] <= checker.upper[0] and checker.is_valid(q):
+                    goals.append(q)
         move = mover.plan_to(checker, q_goal, guard=False)  # the held fruit loads the wrist
-        if move.timed_out:
-            # The posture over the bin does not depend on the lift: the same arm joints at other lift
-            # heights are other goals for the way out of the canopy (opening the hand there drops it).
-            goals = [q_goal]
-            with checker.session():
-                for offset in lift_offsets_m(span_m=0.3, step_m=0.1)[1:]:
-                    q = q_goal.copy()
-                    q[0] = lift + offset
-                    if checker.lower[0] <= q[0] <= checker.upper[0] and checker.is_valid(q):
-                        goals.append(q)
-            if len(goals) > 1:
+        if move.timed_out and len(goals) > 1:
+            move = mover.plan_to(checker, np.stack(goals), guard=False)
+        if not move.ok and out_world is not None:
+            # Still among the branches: straight on out the way the hand came in, then plan from there.
+            pose_now = ctx.robot.tcp_pose()
+            out = TcpPose(pose_now.position_m + PLACE_RETREAT_M * np.asarray(out_world) / np.linalg.norm(out_world),
+                          pose_now.quaternion_xyzw)
+            path, _ = mover.straight(checker, mover.current_q(), out)
+            if path is not None:
+                log.info("place: %s; out %.0f cm along the approach and planning again", move.reason,
+                         100 * PLACE_RETREAT_M)
+                mover.execute(path, velocity_scale=0.5)
                 move = mover.plan_to(checker, np.stack(goals), guard=False)
     finally:
         checker.close()
