@@ -15,7 +15,6 @@ Dev seeds are 0-19 (tune on these only); report seeds 1000-1019.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import os
 import sys
@@ -30,7 +29,7 @@ import pybullet as p  # noqa: E402
 from perception.capture import capture, capture_with_truth, select_renderer, tiny_renderer  # noqa: E402
 from perception.pipeline import perceive_frame  # noqa: E402
 from workcell.bench.perception import cluster_outcomes, truth_views  # noqa: E402
-from workcell.cli import positive_int, seed_int  # noqa: E402
+from workcell.cli import OneLineParser, positive_int, seed_int  # noqa: E402
 from workcell.core.errors import InputError  # noqa: E402
 from workcell.core.output import write_json  # noqa: E402
 from workcell.core.scenario import load_scenario  # noqa: E402
@@ -98,7 +97,7 @@ def summarise(rows: list[dict]) -> dict:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = OneLineParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=positive_int, default=20)
     ap.add_argument("--first-seed", type=seed_int, default=0)
     ap.add_argument("--scenario", default="apple", help="a shipped scenario (citrus: single fruit only)")

@@ -16,12 +16,13 @@ found), false positives, and the absolute diameter error of the matched fruit mo
 
 from __future__ import annotations
 
-import argparse
 import sys
 
 import numpy as np
 
 from workcell.bench.perception import perceive_scene
+from workcell.cli import OneLineParser, seed_int
+from workcell.core.errors import InputError
 from workcell.core.output import write_image, write_json
 from workcell.core.scenario import load_scenario, load_scenario_with
 from workcell.core.sim import close_client, connect, open_renderer
@@ -78,18 +79,28 @@ def middle_camera(image: np.ndarray, cameras: int) -> np.ndarray:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser = OneLineParser(description=__doc__.splitlines()[0])
     parser.add_argument("--scenarios", default="apple,citrus")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=seed_int, default=0)
     parser.add_argument("--options", metavar="NAME,...", help="only these rows (default: every one)")
     parser.add_argument("--json", metavar="PATH")
     parser.add_argument("--figures", metavar="DIR", help="write <scenario>_seed<S>_off_all.jpg there")
     args = parser.parse_args(argv)
+    plan = {}
+    try:  # bad input: one line and exit code 2, before any rendering
+        for name in args.scenarios.split(","):
+            chosen = options(name)
+            wanted = args.options.split(",") if args.options else list(chosen)
+            unknown = [w for w in wanted if w not in chosen]
+            if unknown:
+                raise InputError("--options", None, f"unknown option {unknown[0]!r} (one of {', '.join(chosen)})")
+            plan[name] = (chosen, wanted)
+    except InputError as exc:
+        print(f"colour_light: {exc}", file=sys.stderr)
+        return 2
     results: dict = {"seed": args.seed, "scenarios": {}}
-    for name in args.scenarios.split(","):
+    for name, (chosen, wanted) in plan.items():
         rows, pictures = {}, {}
-        chosen = options(name)
-        wanted = args.options.split(",") if args.options else list(chosen)
         for option in wanted:
             changes = chosen[option]
             document, image, light = perceive(load_scenario_with(name, changes), args.seed)

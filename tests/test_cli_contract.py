@@ -87,3 +87,28 @@ def test_native_library_chatter_stays_off_the_terminal(cli, tmp_path, command, w
     assert chatter == [], proc.stderr
     verbose = cli("-v", *args, "--json", str(tmp_path / "v.json"), timeout=300)
     assert verbose.returncode == 0 and "EGL" in verbose.stderr
+
+
+BAD_BENCHMARK_ARGS = [
+    ("colour_light.py", "--seed", "-1"),
+    ("colour_light.py", "--options", "bogus"),
+    ("colour_light.py", "--scenarios", "apple,nosuch"),
+    ("cluster_perception.py", "--seeds", "0"),
+    ("cluster_perception.py", "--scenario", "nosuch"),
+]
+
+
+@pytest.mark.parametrize("args", BAD_BENCHMARK_ARGS, ids=[" ".join(a) for a in BAD_BENCHMARK_ARGS])
+def test_benchmark_scripts_refuse_bad_arguments_in_one_line_before_any_work(args, tmp_path):
+    import subprocess
+    import sys
+
+    from tests.helpers.cli import REPO
+
+    out = tmp_path / "out.json"
+    proc = subprocess.run([sys.executable, str(REPO / "benchmarks" / args[0]), *args[1:], "--json", str(out)],
+                          capture_output=True, text=True, cwd=REPO, timeout=120, check=False)
+    assert proc.returncode == 2, proc.stderr
+    ours = [ln for ln in proc.stderr.splitlines() if ln.strip() and not ln.startswith("pybullet build time")]
+    assert len(ours) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stdout == "" and not out.exists()

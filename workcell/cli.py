@@ -23,7 +23,7 @@ from workcell.core.native import native_stderr_discarded, native_stdout_discarde
 log = logging.getLogger("workcell")
 
 
-class _OneLineParser(argparse.ArgumentParser):
+class OneLineParser(argparse.ArgumentParser):
     """argparse prints usage plus an error; the contract wants one line and exit code 2."""
 
     def error(self, message: str) -> None:  # type: ignore[override]
@@ -161,9 +161,9 @@ def _planner_list(text: str) -> list[str]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _OneLineParser(prog="workcell", description=__doc__.splitlines()[0])
+    parser = OneLineParser(prog="workcell", description=__doc__.splitlines()[0])
     parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages to stderr")
-    sub = parser.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=OneLineParser)
 
     def json_opt(p: argparse.ArgumentParser) -> None:
         p.add_argument("--json", type=output_json, metavar="PATH", help="write one JSON document here ('-' for stdout)")
@@ -255,7 +255,7 @@ def build_parser() -> argparse.ArgumentParser:
     json_opt(p)
 
     p = sub.add_parser("strategy", help="the grasp-strategy model (rough sets and neural networks)")
-    ssub = p.add_subparsers(dest="strategy_command", required=True, parser_class=_OneLineParser)
+    ssub = p.add_subparsers(dest="strategy_command", required=True, parser_class=OneLineParser)
     q = ssub.add_parser("reduct", help="rough-set reducts, core and minimal rules of a decision table")
     q.add_argument("--table", required=True, metavar="CSV", help="the decision table (the paper's columns)")
     json_opt(q)
@@ -272,7 +272,7 @@ def build_parser() -> argparse.ArgumentParser:
     json_opt(q)
 
     p = sub.add_parser("urdf", help="the robot description")
-    usub = p.add_subparsers(dest="urdf_command", required=True, parser_class=_OneLineParser)
+    usub = p.add_subparsers(dest="urdf_command", required=True, parser_class=OneLineParser)
     usub.add_parser("build", help="regenerate urdf/*.urdf and *.srdf")
     usub.add_parser("check", help="validate the URDF (check_urdf, yourdfpy, pybullet, kinematics)")
 
