@@ -51,6 +51,8 @@ GROUP_LEAVES_KEEP_OUT = 1 << 9
 world's leaves, which may hide the wood they grow on, kept from the arm's long links."""
 GROUP_TWIN_LEAVES = 1 << 10
 MASK_LEAVES_KEEP_OUT = GROUP_TWIN_LEAVES
+KEEP_OUT_MASKS = {GROUP_KEEP_OUT: MASK_KEEP_OUT, GROUP_LEAVES_KEEP_OUT: MASK_LEAVES_KEEP_OUT}
+"""The mask of each keep-out group's bodies."""
 MASK_OBSTACLE = GROUP_TWIN_MOVING | GROUP_ATTACHED | 1  # 1: pybullet's default group (rays)
 MASK_TWIN_MOVING = GROUP_OBSTACLE | GROUP_TWIN_MOVING | GROUP_TWIN_BASE
 MASK_TWIN_BASE = GROUP_TWIN_MOVING

@@ -191,16 +191,17 @@ def place(ctx: SkillContext, grade: str, fruit_body: int | None, fruit_in_tcp: n
             if q_goal is None:
                 return MoveResult(False, f"no collision-free posture over bin {grade} at lift {lift:.2f} m")
             ctx.bin_q[grade] = q_goal[1:].copy()
-        # The posture over the bin does not depend on the lift: the same arm joints at other lift
-        # heights are other goals for the way out of the canopy (opening the hand there drops it).
-        goals = [q_goal]
-        with checker.session():
-            for offset in lift_offsets_m(span_m=0.3, step_m=0.1)[1:]:
-                q = q_goal.copy()
-                q[0] = lift + offset
-                if checker.lower[0] <= q[0] <= checker.upper[0] and checker.is_valid(q):
-                    goals.append(q)
         move = mover.plan_to(checker, q_goal, guard=False)  # the held fruit loads the wrist
+        goals = [q_goal]
+        if not move.ok:
+            # The posture over the bin does not depend on the lift: the same arm joints at other lift
+            # heights are other goals for the way out of the canopy (opening the hand there drops it).
+            with checker.session():
+                for offset in lift_offsets_m(span_m=0.3, step_m=0.1)[1:]:
+                    q = q_goal.copy()
+                    q[0] = lift + offset
+                    if checker.lower[0] <= q[0] <= checker.upper[0] and checker.is_valid(q):
+                        goals.append(q)
         if move.timed_out and len(goals) > 1:
             move = mover.plan_to(checker, np.stack(goals), guard=False)
         if not move.ok and out_world is not None:

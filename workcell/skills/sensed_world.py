@@ -56,7 +56,7 @@ from perception.free_space import FreeSpaceSettings
 from perception.occupancy import FOLIAGE, FRUIT, OTHER, OccupancyMap, OccupancySettings, boxes, rays_of
 from perception.pipeline import Percept, same_fruit, sees_past
 from perception.types import Frame, Measurement, SpeciesPrior
-from planning.checker_model import GROUP_KEEP_OUT, GROUP_LEAVES_KEEP_OUT, MASK_KEEP_OUT, MASK_LEAVES_KEEP_OUT
+from planning.checker_model import GROUP_KEEP_OUT, GROUP_LEAVES_KEEP_OUT, KEEP_OUT_MASKS
 from planning.pybullet_checker import base_link_frame, load_twin
 from workcell.robot.body_points import link_interior_points
 from workcell.skills.sensing import Survey
@@ -128,6 +128,13 @@ FINE_SAME_FOCUS_M = 0.05
 """A focus this close to the fine map's keeps the map (a look again at the same fruit)."""
 CLIPPER_REACH_M = 0.06
 """The clipper cuts the stem of the fruit whose centre is this close to the point between the fingers."""
+
+
+def cell_blocks(mask: np.ndarray, k: int) -> np.ndarray:
+    """``mask`` (trimmed to whole cells) as (nx, k, ny, k, nz, k): reduce over axes (1, 3, 5) for cells of k
+    voxels a side."""
+    n = np.array(mask.shape) // k
+    return mask[:n[0] * k, :n[1] * k, :n[2] * k].reshape(n[0], k, n[1], k, n[2], k)
 
 
 @dataclass
@@ -227,6 +234,8 @@ class SensedWorld:
         """(k, 3) points the hand may enter unknown space near (``HAND_UNSEEN_M``); None: anywhere."""
         self._unseen_key: tuple | None = None
         self._unseen_boxes: tuple = ()
+        self._leaf_version: int | None = None
+        self._leaf_boxes: tuple = ()
         self._journal: list[tuple] = []
         """Every change of the evidence in order (a frame's rays, a ball cleared or marked), for a fine map to
         replay (the body's carving of unknown space is not kept: see :meth:`_blocked_of`)."""
@@ -430,9 +439,8 @@ class SensedWorld:
     def _unseen_boxes_now(self) -> tuple[tuple[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]:
         """(the arm's boxes, the hand's boxes) of :meth:`unseen_cells`, from the map as it is."""
         m, k = self.map, UNSEEN_CELL_VOXELS
-        unseen = m.region(*self.canopy_box) & m.unknown()
-        n = np.array(unseen.shape) // k
-        cells = unseen[:n[0] * k, :n[1] * k, :n[2] * k].reshape(n[0], k, n[1], k, n[2], k).sum(axis=(1, 3, 5)) * 2 > k ** 3
+        cells = cell_blocks(m.region(*self.canopy_box) & m.unknown(), k).sum(axis=(1, 3, 5)) * 2 > k ** 3
+        n = np.array(cells.shape)
         cell_m = k * m.settings.voxel_m
         near = np.ones(cells.shape, dtype=bool)
         if self.hand_zone_m is not None:
@@ -458,11 +466,12 @@ class SensedWorld:
         m, k = self.map, LEAF_CELL_VOXELS
         if self.unknown != "hand-only" or not self.foliage_pushable:
             return np.zeros((0, 3)), np.zeros((0, 3))
-        leaves = m.region(*self.canopy_box) & m.occupied() & (m.majority_class() == FOLIAGE)
-        n = np.array(leaves.shape) // k
-        cells = leaves[:n[0] * k, :n[1] * k, :n[2] * k].reshape(n[0], k, n[1], k, n[2], k).any(axis=(1, 3, 5))
-        lo, hi = boxes(cells)
-        return m.min_m + lo * k * m.settings.voxel_m, m.min_m + hi * k * m.settings.voxel_m
+        if self._leaf_version != m.version:  # carving the unknown leaves the leaves as they are
+            leaves = m.region(*self.canopy_box) & m.occupied() & (m.majority_class() == FOLIAGE)
+            lo, hi = boxes(cell_blocks(leaves, k).any(axis=(1, 3, 5)))
+            cell_m = k * m.settings.voxel_m
+            self._leaf_version, self._leaf_boxes = m.version, (m.min_m + lo * cell_m, m.min_m + hi * cell_m)
+        return self._leaf_boxes
 
     # --- the seam's questions -------------------------------------------------------------------------
 
@@ -609,8 +618,7 @@ class SensedPlanningWorld(PlanningWorld):
                 collisionFramePositions=(centres[group] - origin).tolist(), physicsClientId=client)
             body = self._static(client, shape, origin)
             if keep_out:
-                mask = MASK_KEEP_OUT if keep_out == GROUP_KEEP_OUT else MASK_LEAVES_KEEP_OUT
-                p.setCollisionFilterGroupMask(body, -1, keep_out, mask, physicsClientId=client)
+                p.setCollisionFilterGroupMask(body, -1, keep_out, KEEP_OUT_MASKS[keep_out], physicsClientId=client)
             bodies.append(body)
             self.sim_body_of[body] = sim_id
         return bodies
